@@ -1,0 +1,60 @@
+# ciscvx_ros developer entry points. Everything installs into .venv/ (git-ignored) from pinned
+# versions; each step re-runs only when its inputs changed.
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+ABS_VENV := $(abspath $(VENV))
+
+# ament_index_python and the interface build find packages through this prefix.
+export AMENT_PREFIX_PATH := $(ABS_VENV)
+# JAX/XLA on 2 cores deadlocks in vmapped RK loops with the concurrency-optimized scheduler.
+export XLA_FLAGS := --xla_cpu_enable_concurrency_optimized_scheduler=false
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export PYTHONUNBUFFERED := 1
+
+SOURCES := $(shell find ciscvx_core ciscvx_ros config -type f \( -name '*.py' -o -name '*.xml' \
+             -o -name '*.yaml' \) 2>/dev/null) setup.py setup.cfg package.xml resource/ciscvx_ros
+IFACES := $(shell find msg_defs -type f 2>/dev/null)
+
+.PHONY: setup test lint demo clean
+
+setup: $(VENV)/.stamp-install
+
+$(VENV)/.stamp-system: scripts/setup_system.sh
+	@mkdir -p $(VENV)
+	bash scripts/setup_system.sh
+	@touch $@
+
+$(VENV)/.stamp-deps: requirements.txt $(VENV)/.stamp-system
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
+	@touch $@
+
+# msg_defs (ament_cmake package ciscvx_interfaces) built with plain CMake into the venv prefix.
+$(VENV)/.stamp-interfaces: $(VENV)/.stamp-deps $(IFACES)
+	@mkdir -p $(VENV)/build
+	cmake -S msg_defs -B $(VENV)/build/msg_defs -DCMAKE_INSTALL_PREFIX=$(ABS_VENV) \
+	  -DPython3_EXECUTABLE=$(ABS_VENV)/bin/python -DBUILD_TESTING=OFF \
+	  -DCMAKE_BUILD_TYPE=Release > $(VENV)/build/msg_defs.log 2>&1 \
+	  || { tail -40 $(VENV)/build/msg_defs.log; exit 1; }
+	cmake --build $(VENV)/build/msg_defs -j2 >> $(VENV)/build/msg_defs.log 2>&1 \
+	  || { tail -40 $(VENV)/build/msg_defs.log; exit 1; }
+	cmake --install $(VENV)/build/msg_defs >> $(VENV)/build/msg_defs.log 2>&1 \
+	  || { tail -40 $(VENV)/build/msg_defs.log; exit 1; }
+	@touch $@
+
+# A real (non-editable) install: it puts package.xml, config and the ament-index marker under
+# share/ and the executables on PATH. Tests import the working tree (python -m pytest from the repo).
+$(VENV)/.stamp-install: $(VENV)/.stamp-interfaces $(SOURCES)
+	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation .
+	@rm -rf build/lib build/bdist.* ciscvx_ros.egg-info
+	@touch $@
+
+test: setup
+	$(PY) -m pytest test
+
+lint: setup
+	$(PY) -m flake8 ciscvx_core ciscvx_ros test setup.py
+
+clean:
+	rm -rf $(VENV) build install log *.egg-info

@@ -1,0 +1,1 @@
+"""ciscvx_ros: thin rclpy nodes (planner, tracker) around ciscvx_core."""
