@@ -25,7 +25,7 @@ $(VENV)/.stamp-system: scripts/setup_system.sh
 	bash scripts/setup_system.sh
 	@touch $@
 
-$(VENV)/.stamp-deps: requirements.txt $(VENV)/.stamp-system
+$(VENV)/.stamp-deps: requirements.txt requirements-core.txt $(VENV)/.stamp-system
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
 	@touch $@
