@@ -1,0 +1,273 @@
+"""The SCP loop (paper Sec. V): prox-linear steps with exact penalty and delta-homotopy.
+
+``init`` -> ``step`` ... -> ``result``; ``solve`` runs the loop with a callback and a stop check.
+Each step: linearize the problem at (z_j, delta_j) (the problem's job), write the data into the
+fixed-pattern subproblem, solve it with Clarabel, take the full step z_{j+1} = subproblem solution
+and update delta by Algorithm 1 (:mod:`.homotopy`). Plain Python, no jit.
+"""
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Protocol, runtime_checkable
+
+import numpy as np
+
+from ..canonical import ConvexSubproblem, Objective, VariableLayout
+from ..config import ScpSettings
+from .homotopy import HomotopyHistory
+from .result import IterationRecord, ScpResult
+from .status import ScpStatus
+
+PHASES = ('linearize', 'canonicalize', 'solve', 'other')
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """What :meth:`ScpProblem.linearize` returns for one (zbar, delta).
+
+    Attributes:
+        data: {group name: GroupData} for the subproblem's update.
+        objective: :class:`Objective` (physical variables).
+        timings: the problem's own timings in ms (free-form, reported per iteration).
+        finite: False when the problem already knows its evaluation produced NaN/inf.
+    """
+
+    data: dict
+    objective: Objective
+    timings: dict = field(default_factory=dict)
+    finite: bool = True
+
+
+@runtime_checkable
+class ScpProblem(Protocol):
+    """A nonconvex problem the loop can solve (implemented by the transcription)."""
+
+    layout: VariableLayout
+
+    def linearize(self, zbar: np.ndarray, delta: float) -> Linearization:
+        """Linearized data of every linearized group, and the objective, at (zbar, delta)."""
+
+    def subproblem(self) -> ConvexSubproblem:
+        """The convex subproblem (built once, the same object every call)."""
+
+
+@dataclass(frozen=True)
+class ScpState:
+    """The loop's state after j iterations (immutable; ``step`` returns a new one).
+
+    Attributes:
+        settings: :class:`ScpSettings`; subproblem: the problem's ConvexSubproblem.
+        z: (n,) current iterate z_j (physical); z0: the initial guess.
+        homotopy: :class:`HomotopyHistory` (J_px, J_ep, delta indexed by j).
+        records: tuple of :class:`IterationRecord`.
+        best_z, best_iteration, best_key: the best iterate so far. Rule: prefer iterates whose
+            linearized constraints held (J_ep <= eps_ep), then the smallest J_ep among the
+            others; ties (and among the feasible ones) the smallest delta it was solved at, then
+            the latest. A converged run returns its last iterate instead.
+        status: None while running, else the :class:`ScpStatus`; message: readable reason.
+        t_start: perf_counter at init; phase_ms: totals per phase.
+    """
+
+    settings: ScpSettings
+    subproblem: ConvexSubproblem
+    z: np.ndarray
+    z0: np.ndarray
+    homotopy: HomotopyHistory
+    records: tuple = ()
+    best_z: np.ndarray = None
+    best_iteration: int = 0
+    best_key: tuple = None
+    status: Optional[ScpStatus] = None
+    message: str = ''
+    t_start: float = 0.0
+    phase_ms: dict = field(default_factory=lambda: {p: 0.0 for p in PHASES})
+
+    @property
+    def done(self) -> bool:
+        return self.status is not None
+
+    @property
+    def iteration(self) -> int:
+        """j: the number of subproblems solved successfully."""
+        return self.homotopy.j
+
+    @property
+    def delta(self) -> float:
+        """delta_j."""
+        return self.homotopy.delta[-1]
+
+    def elapsed_s(self) -> float:
+        return time.perf_counter() - self.t_start
+
+
+def _finish(state: ScpState, status: ScpStatus, message: str, **changes) -> ScpState:
+    return dataclasses.replace(state, status=status, message=message, **changes)
+
+
+def _nonfinite_groups(lin: Linearization) -> list:
+    bad = []
+    for name, d in lin.data.items():
+        arrays = ([] if d.value is None else [d.value]) + list(d.jac.values())
+        if not all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays):
+            bad.append(name)
+    obj = lin.objective
+    if not (np.all(np.isfinite(obj.diag)) and np.all(np.isfinite(obj.linear))):
+        bad.append('<objective>')
+    return bad
+
+
+def init(problem: ScpProblem, z0: np.ndarray, settings: ScpSettings = None) -> ScpState:
+    """Line 1 of Algorithm 1: j = 0, J_0 = 0, delta_0; z0 is the initial guess (physical).
+
+    Raises:
+        ValueError: invalid settings or a z0 of the wrong shape / with non-finite entries.
+    """
+    settings = (settings if settings is not None else ScpSettings()).validate()
+    sub = problem.subproblem()
+    z0 = np.array(z0, dtype=float)
+    n = problem.layout.n
+    if z0.shape != (n,):
+        raise ValueError(f'z0 has shape {z0.shape}, expected ({n},)')
+    if not np.all(np.isfinite(z0)):
+        raise ValueError('z0 has non-finite entries')
+    z0.setflags(write=False)
+    state = ScpState(settings=settings, subproblem=sub, z=z0, z0=z0,
+                     homotopy=HomotopyHistory.start(settings.delta0), best_z=z0,
+                     t_start=time.perf_counter())
+    if state.homotopy.done(settings.eps_px, settings.eps_ep, settings.delta_min):
+        return _finish(state, ScpStatus.CONVERGED, 'converged at initialization')
+    return state
+
+
+def _best_key(J_ep: float, delta: float, iteration: int, eps_ep: float) -> tuple:
+    infeasible = J_ep > eps_ep
+    return (infeasible, J_ep if infeasible else 0.0, delta, -iteration)
+
+
+def step(problem: ScpProblem, state: ScpState) -> ScpState:
+    """One SCP iteration j -> j+1 (lines 3-12 of Algorithm 1), then the termination checks.
+
+    Returns a new state; a finished state is returned unchanged. Failures are values: a
+    non-finite linearization ends with NUMERICAL_ERROR, a failed subproblem with
+    SUBPROBLEM_FAILED (the iterate stays z_j).
+    """
+    if state.done:
+        return state
+    s = state.settings
+    t0 = time.perf_counter()
+    j, delta_j = state.iteration, state.delta
+    phase = dict(state.phase_ms)
+    try:
+        lin = problem.linearize(state.z, delta_j)
+    except ArithmeticError as exc:  # overflow / floating-point errors of the model evaluation
+        phase['linearize'] += 1e3 * (time.perf_counter() - t0)
+        return _finish(state, ScpStatus.NUMERICAL_ERROR,
+                       f'linearization at iteration {j} (delta={delta_j:.3g}) failed: '
+                       f'{type(exc).__name__}: {exc}', phase_ms=phase)
+    t_lin = time.perf_counter()
+    bad = [] if lin.finite else ['<reported by linearize>']
+    bad += _nonfinite_groups(lin)
+    if bad:
+        phase['linearize'] += 1e3 * (t_lin - t0)
+        return _finish(state, ScpStatus.NUMERICAL_ERROR,
+                       f'linearization at iteration {j} (delta={delta_j:.3g}) produced '
+                       f'non-finite values in {", ".join(bad)}', phase_ms=phase)
+    sub = state.subproblem
+    sub.update(state.z, lin.data, lin.objective, s.w_px, s.w_ep)
+    res = sub.solve()
+    t_end = time.perf_counter()
+    ms = {'linearize': 1e3 * (t_lin - t0), 'canonicalize': res.timings['canonicalize_ms'],
+          'solve': res.timings['solve_ms']}
+    ms['other'] = max(0.0, 1e3 * (t_end - t0) - sum(ms.values()))
+    for p in PHASES:
+        phase[p] += ms[p]
+    elapsed = t_end - state.t_start
+    status_str = res.status.value
+    if not res.ok:
+        rec = IterationRecord(j + 1, delta_j, res.J_px, res.J_ep, res.cost, status_str, ms,
+                              elapsed, objective=res.objective, sub_iterations=res.iterations,
+                              linearize_timings=dict(lin.timings))
+        return _finish(state, ScpStatus.SUBPROBLEM_FAILED,
+                       f'subproblem of iteration {j + 1} (delta={delta_j:.3g}) failed: '
+                       f'{res.message}', records=state.records + (rec,), phase_ms=phase)
+    if not (np.all(np.isfinite(res.z)) and np.isfinite(res.J_px) and np.isfinite(res.J_ep)):
+        return _finish(state, ScpStatus.NUMERICAL_ERROR,
+                       f'subproblem of iteration {j + 1} returned non-finite values',
+                       phase_ms=phase)
+    homotopy, up = state.homotopy.advance(res.J_px, res.J_ep, s.n_stall, s.alpha)
+    rec = IterationRecord(j + 1, delta_j, res.J_px, res.J_ep, res.cost, status_str, ms, elapsed,
+                          delta_next=up.delta, rule=up.rule, M=up.M, objective=res.objective,
+                          sub_iterations=res.iterations, inaccurate=res.inaccurate,
+                          linearize_timings=dict(lin.timings))
+    z = res.z.copy()
+    z.setflags(write=False)
+    key = _best_key(res.J_ep, delta_j, j + 1, s.eps_ep)
+    best = {}
+    if state.best_key is None or key < state.best_key:
+        best = dict(best_z=z, best_iteration=j + 1, best_key=key)
+    new = dataclasses.replace(state, z=z, homotopy=homotopy, records=state.records + (rec,),
+                              phase_ms=phase, **best)
+    if homotopy.done(s.eps_px, s.eps_ep, s.delta_min):
+        return _finish(new, ScpStatus.CONVERGED,
+                       f'converged after {j + 1} iterations: J_px={res.J_px:.3g} <= '
+                       f'{s.eps_px:g}, J_ep={res.J_ep:.3g} <= {s.eps_ep:g}, delta='
+                       f'{up.delta:.3g} <= {s.delta_min:g}',
+                       best_z=z, best_iteration=j + 1, best_key=key)
+    if j + 1 >= s.max_iterations:
+        return _finish(new, ScpStatus.MAX_ITERATIONS,
+                       f'reached max_iterations={s.max_iterations} (J_px={res.J_px:.3g}, '
+                       f'J_ep={res.J_ep:.3g}, delta={up.delta:.3g})')
+    if s.time_limit_s > 0 and elapsed >= s.time_limit_s:
+        return _finish(new, ScpStatus.TIME_LIMIT,
+                       f'time limit {s.time_limit_s:g} s reached after {j + 1} iterations')
+    return new
+
+
+def cancel(state: ScpState, message: str = 'canceled') -> ScpState:
+    """Mark a running state CANCELED (the best iterate is kept)."""
+    if state.done:
+        return state
+    return _finish(state, ScpStatus.CANCELED, message)
+
+
+def result(state: ScpState) -> ScpResult:
+    """The :class:`ScpResult` of a (normally finished) state."""
+    rec = {r.iteration: r for r in state.records}.get(state.best_iteration)
+    nan = float('nan')
+    return ScpResult(status=state.status, message=state.message, iterations=len(state.records),
+                     z=np.array(state.best_z), history=list(state.records), delta=state.delta,
+                     J_px=rec.J_px if rec else nan, J_ep=rec.J_ep if rec else nan,
+                     cost=rec.cost if rec else nan, solve_time_s=state.elapsed_s(),
+                     phase_ms=dict(state.phase_ms), best_iteration=state.best_iteration)
+
+
+def solve(problem: ScpProblem, z0: np.ndarray, settings: ScpSettings = None,
+          callback: Callable[[IterationRecord], None] = None,
+          should_stop: Callable[[], bool] = None) -> ScpResult:
+    """Run Algorithm 1 to termination.
+
+    Args:
+        problem: the :class:`ScpProblem`; z0: (n,) physical initial guess; settings.
+        callback: called with each new :class:`IterationRecord` (e.g. ROS feedback).
+        should_stop: checked before each iteration; True ends the run as CANCELED.
+
+    Returns:
+        :class:`ScpResult` (statuses: converged, max_iterations, subproblem_failed, time_limit,
+        canceled, numerical_error).
+    """
+    state = init(problem, z0, settings)
+    while not state.done:
+        if should_stop is not None and should_stop():
+            state = cancel(state, f'canceled by request after {state.iteration} iterations')
+            break
+        s = state.settings
+        if s.time_limit_s > 0 and state.elapsed_s() >= s.time_limit_s:
+            state = _finish(state, ScpStatus.TIME_LIMIT,
+                            f'time limit {s.time_limit_s:g} s reached after '
+                            f'{state.iteration} iterations')
+            break
+        n_rec = len(state.records)
+        state = step(problem, state)
+        if callback is not None and len(state.records) > n_rec:
+            callback(state.records[-1])
+    return result(state)

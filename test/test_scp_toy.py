@@ -1,0 +1,148 @@
+"""The SCP loop on a tiny complementarity problem written against the ScpProblem protocol.
+
+    minimize (a - 1)^2 + (b - 0.5)^2   s.t.  FB^delta(a, b) = a + b - sqrt(a^2 + b^2 + delta) <= 0,
+                                             a, b >= 0
+FB^delta <= 0 is linearized and l1-penalized; the bounds are hard. As delta -> 0 the feasible set
+tends to min(a, b) = 0; the better complementary point is (1, 0) (cost 0.25 vs 1 at (0, 0.5)).
+"""
+import numpy as np
+import pytest
+
+from ciscvx_core import scp
+from ciscvx_core.canonical import (Block, Bounds, ConvexSubproblem, GroupData, LinearEquality,
+                                   LinearizedInequality, Objective, Term, VariableLayout)
+from ciscvx_core.config import ScpSettings
+from ciscvx_core.scp import Linearization, ScpProblem, ScpStatus
+
+SETTINGS = ScpSettings(w_px=1.0, w_ep=100.0)
+
+
+class Toy:
+    def __init__(self, extra_groups=(), nan_at=None, flag_nonfinite=False):
+        self.layout = VariableLayout([Block('ab', (2,), scale=1.0, offset=0.0)])
+        idx = self.layout.index('ab')
+        groups = [LinearizedInequality('fb', 1, 1, (Term(idx[None, :]),)),
+                  Bounds(idx, lo=0.0)] + [g(idx) for g in extra_groups]
+        self._sub = ConvexSubproblem(self.layout, groups)
+        self.nan_at = nan_at
+        self.flag_nonfinite = flag_nonfinite
+        self.calls = 0
+
+    def subproblem(self):
+        return self._sub
+
+    def linearize(self, z, delta):
+        self.calls += 1
+        a, b = z
+        s = np.sqrt(a * a + b * b + delta)
+        g = np.array([[a + b - s]])
+        jac = np.array([[[1.0 - a / s, 1.0 - b / s]]])
+        finite = True
+        if self.nan_at is not None and self.calls >= self.nan_at:
+            if self.flag_nonfinite:
+                finite = False
+            else:
+                jac[0, 0, 1] = np.nan
+        return Linearization({'fb': GroupData(g, {0: jac})},
+                             Objective(np.array([2.0, 2.0]), np.array([-2.0, -1.0])),
+                             timings={'fb_ms': 0.0}, finite=finite)
+
+
+def test_protocol():
+    assert isinstance(Toy(), ScpProblem)
+
+
+def test_converges_to_better_complementary_point():
+    records = []
+    res = scp.solve(Toy(), np.array([0.5, 0.5]), SETTINGS, callback=records.append)
+    assert res.status == ScpStatus.CONVERGED and res.converged, res.message
+    assert res.status == 'converged'
+    assert res.delta <= SETTINGS.delta_min
+    assert res.J_px <= SETTINGS.eps_px and res.J_ep <= SETTINGS.eps_ep
+    a, b = res.z
+    assert min(a, b) <= SETTINGS.delta_min          # FB^delta = 0 <=> a b = delta / 2
+    assert a == pytest.approx(1.0, abs=2e-3) and b == pytest.approx(0.0, abs=1e-3)
+    assert res.cost == pytest.approx(a * a + b * b - 2 * a - b)
+    # callback once per iteration, in order, with the documented fields
+    assert len(records) == res.iterations == len(res.history)
+    assert [r.iteration for r in records] == list(range(1, res.iterations + 1))
+    assert records[0].delta == SETTINGS.delta0 and records[0].rule == 'hold'
+    for prev, cur in zip(records, records[1:]):
+        assert cur.delta == prev.delta_next
+    assert set(records[-1].phase_ms) == {'linearize', 'canonicalize', 'solve', 'other'}
+    assert records[-1].subproblem_status == 'solved'
+    assert res.best_iteration == res.iterations
+    assert res.phase_ms['solve'] > 0 and res.solve_time_s > 0
+
+
+def test_step_is_pure_and_matches_solve():
+    prob = Toy()
+    s0 = scp.init(prob, np.array([0.5, 0.5]), SETTINGS)
+    s1 = scp.step(prob, s0)
+    assert s0.iteration == 0 and s1.iteration == 1 and s0.records == ()
+    np.testing.assert_array_equal(s0.z, [0.5, 0.5])
+    assert s1.delta == SETTINGS.delta0               # first update holds (J_0 = 0)
+    s2 = scp.step(prob, s1)
+    assert s2.iteration == 2 and s2.delta == pytest.approx(SETTINGS.alpha * SETTINGS.delta0)
+
+
+def test_should_stop_cancels_and_returns_best_iterate():
+    n_stop = 6
+    seen = []
+    res = scp.solve(Toy(), np.array([0.5, 0.5]), SETTINGS, callback=seen.append,
+                    should_stop=lambda: len(seen) >= n_stop)
+    assert res.status == ScpStatus.CANCELED and 'cancel' in res.message
+    assert res.iterations == n_stop
+    # reproduce with init/step and pick the best by the documented rule
+    prob = Toy()
+    state = scp.init(prob, np.array([0.5, 0.5]), SETTINGS)
+    iterates = {}
+    for _ in range(n_stop):
+        state = scp.step(prob, state)
+        iterates[state.iteration] = state.z
+    keys = {r.iteration: (r.J_ep > SETTINGS.eps_ep, r.J_ep if r.J_ep > SETTINGS.eps_ep else 0.0,
+                          r.delta, -r.iteration) for r in state.records}
+    best = min(keys, key=keys.get)
+    assert res.best_iteration == best
+    np.testing.assert_allclose(res.z, iterates[best], rtol=1e-12, atol=1e-12)
+    assert res.J_ep == res.history[best - 1].J_ep
+
+
+def test_infeasible_bounds_end_subproblem_failed():
+    res = scp.solve(Toy([lambda idx: Bounds(idx[:1], lo=2.0, hi=1.0, name='bad')]),
+                    np.array([0.5, 0.5]), SETTINGS)
+    assert res.status == ScpStatus.SUBPROBLEM_FAILED
+    assert 'infeasible' in res.message and "'bad'" in res.message
+    assert res.iterations == 1 and res.best_iteration == 0
+    np.testing.assert_array_equal(res.z, [0.5, 0.5])
+
+
+def test_contradictory_hard_rows_end_subproblem_failed():
+    def rows(idx):   # a + b = 1 and a + b = 3
+        return LinearEquality('sum', 2, 1, (Term(np.stack([idx, idx])),),
+                              data=GroupData(np.array([[-1.0], [-3.0]]),
+                                             {0: np.ones((2, 1, 2))}))
+    res = scp.solve(Toy([rows]), np.array([0.5, 0.5]), SETTINGS)
+    assert res.status == 'subproblem_failed' and 'infeasible' in res.message
+
+
+@pytest.mark.parametrize('flag', [False, True])
+def test_nan_linearization_ends_numerical_error(flag):
+    res = scp.solve(Toy(nan_at=4, flag_nonfinite=flag), np.array([0.5, 0.5]), SETTINGS)
+    assert res.status == ScpStatus.NUMERICAL_ERROR
+    assert 'non-finite' in res.message and res.iterations == 3
+    assert np.all(np.isfinite(res.z))
+
+
+def test_max_iterations_and_time_limit():
+    res = scp.solve(Toy(), np.array([0.5, 0.5]), SETTINGS.replace(max_iterations=5))
+    assert res.status == ScpStatus.MAX_ITERATIONS and res.iterations == 5
+    res = scp.solve(Toy(), np.array([0.5, 0.5]), SETTINGS.replace(time_limit_s=1e-9))
+    assert res.status == ScpStatus.TIME_LIMIT and res.iterations <= 1
+
+
+def test_bad_inputs_raise():
+    with pytest.raises(ValueError, match='z0'):
+        scp.init(Toy(), np.array([0.5]), SETTINGS)
+    with pytest.raises(ValueError, match='non-finite'):
+        scp.init(Toy(), np.array([np.nan, 0.5]), SETTINGS)
