@@ -111,12 +111,17 @@ SOLVER_SETTINGS = {
     'restitution': Setting(float, 0.0, 1.0, 'coefficient of restitution of every contact (6c)'),
     'eps_path': Setting(float, 0.0, 1.0, 'relaxation epsilon of the continuous-time path '
                         'constraints (13), normalized units'),
-    'smooth': Setting(float, 1e-9, 1.0, 'width of the smooth norm/abs (normalized units)'),
+    'smooth': Setting(float, 1e-9, 1.0, 'width of the smooth norm/abs of contact forces and '
+                      'impulses, times m g (resp. the impulse scale)'),
+    'smooth_velocity': Setting(float, 1e-9, 1.0, 'width of the smooth abs of the velocity '
+                               'residuals (lambda, restitution), times the velocity scale'),
     'ramp': Setting(float, 1e-9, 1.0, 'width of the Huber ramp of the path constraints'),
     'dilation_min': Setting(float, 1e-3, 1.0, 'lower bound of the dilation set S, times the '
                             'nominal interval length'),
     'dilation_max': Setting(float, 1.0, 1e3, 'upper bound of the dilation set S, times the '
                             'nominal interval length'),
+    'row_scale_complementarity': Setting(float, 1e-6, 1e6, 'row scale of the relaxed '
+                                         'complementarity rows (17c, 17f) in the l1 penalty'),
     'w_torque': Setting(float, 0.0, 1e6, 'weight of the cumulative squared joint torques'),
     'w_time': Setting(float, 0.0, 1e6, 'weight of the final time'),
     # SCP and Algorithm 1
@@ -159,10 +164,12 @@ class SolverSettings:
     friction: float = 1.0
     restitution: float = 0.0
     eps_path: float = 1e-4
-    smooth: float = 1e-3
-    ramp: float = 1e-3
+    smooth: float = 5e-2
+    smooth_velocity: float = 0.2
+    ramp: float = 5e-2
     dilation_min: float = 0.1
     dilation_max: float = 10.0
+    row_scale_complementarity: float = 1.0
     w_torque: float = 1.0
     w_time: float = 0.0
     w_px: float = ScpSettings.w_px
@@ -222,6 +229,12 @@ def _coerce(name, value, spec):
             value = yaml.safe_load(value)
         except yaml.YAMLError:
             raise ValueError(f'solver setting {name}: cannot parse {value!r}') from None
+        if isinstance(value, str):   # YAML 1.1 reads '1e-4' (no dot) as a string
+            try:
+                value = float(value)
+            except ValueError:
+                raise ValueError(f'solver setting {name} must be a number, got '
+                                 f'{value!r}') from None
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f'solver setting {name} must be a number, got {value!r}')
     if spec.type is int:

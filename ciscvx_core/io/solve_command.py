@@ -1,0 +1,64 @@
+"""``python -m ciscvx_core solve --task TASK.yaml --out DIR``: solve a task file, write outputs."""
+import sys
+
+ITERATION_HEADER = ('  iter      delta        J_px        J_ep        cost   lin ms  can ms  '
+                    'sol ms  oth ms')
+
+
+def format_iteration(rec):
+    """One line per SCP iteration: iteration, δ, J_px, J_ep, cost and ms per phase."""
+    ph = rec.phase_ms
+    return (f'{rec.iteration:6d} {rec.delta:10.3e} {rec.J_px:11.4e} {rec.J_ep:11.4e} '
+            f'{rec.cost:11.4e} {ph.get("linearize", 0):8.1f}{ph.get("canonicalize", 0):8.1f}'
+            f'{ph.get("solve", 0):8.1f}{ph.get("other", 0):8.1f}')
+
+
+def add_arguments(p):
+    p.add_argument('--task', required=True, help='task YAML file (see config/*.yaml)')
+    p.add_argument('--out', required=True, help='output directory')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='override a solver setting, e.g. --set nodes=11 (repeatable)')
+    p.add_argument('--no-figures', action='store_true', help='skip the HTML figures')
+    p.add_argument('--quiet', action='store_true', help='no per-iteration lines')
+
+
+def parse_overrides(items):
+    out = {}
+    for item in items:
+        name, sep, value = item.partition('=')
+        if not sep:
+            raise ValueError(f'--set expects NAME=VALUE, got {item!r}')
+        out[name.strip()] = value.strip()
+    return out
+
+
+def run(args):
+    from ..pipeline import robot_model, solve
+    from ..transcription.task import TaskError
+    from .outputs import write_outputs
+    from .tasks import load_task_file
+    try:
+        task, settings, model = load_task_file(args.task, robot_model)
+        settings = settings.replace(**parse_overrides(args.set))
+    except (TaskError, ValueError) as exc:
+        print(f'solve: {exc}', file=sys.stderr)
+        return 2
+    print(f'solve: {model.name} on {task.terrain.kind} terrain, N = {settings.nodes}, '
+          f'{settings.substeps} substeps, horizon [{task.t_min}, {task.t_max}] s')
+    if not args.quiet:
+        print(ITERATION_HEADER)
+
+    def callback(rec):
+        if not args.quiet:
+            print(format_iteration(rec), flush=True)
+
+    result = solve(task, settings, model=model, callback=callback)
+    paths = write_outputs(result, args.out, figures=not args.no_figures)
+    v = result.verification
+    print(f'status: {result.status} ({result.message})')
+    print(f'iterations {result.iterations}, solve {result.solve_time_s:.2f} s, compile '
+          f'{result.compile_time_s:.2f} s, final time {result.final_time_s:.3f} s, '
+          f'torque cost {result.torque_cost:.4g} N²m²s')
+    print(f'verification: {v.report}')
+    print('wrote: ' + ', '.join(paths))
+    return 0 if result.valid else 1

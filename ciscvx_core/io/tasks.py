@@ -1,0 +1,78 @@
+"""Task files (YAML) → ``Task`` + ``SolverSettings``.
+
+::
+
+    robot: biped                      # monopod | biped | half_cheetah
+    terrain: {type: sinusoid, amplitude: 0.05, wavelength: 1.0}   # or {type: flat}
+    initial: {qpos: [...], qvel: [...]}   # MuJoCo order; qvel optional (zeros)
+    goal: {qpos: [...]}               # null entries are free; optional qvel (null = free)
+    horizon: {min: 1.0, max: 4.0}     # final-time bounds, seconds
+    solver: {nodes: 15, substeps: 10, seed: 0}   # any SolverSettings field
+"""
+import yaml
+
+from ..config import SolverSettings
+from ..robots import ROBOT_NAMES
+from ..transcription.task import TaskError, make_task
+
+TASK_KEYS = ('robot', 'terrain', 'initial', 'goal', 'horizon', 'solver', 'name')
+
+
+def terrain_dict(spec):
+    """Accepts ``{type|kind: flat|sinusoid, amplitude, wavelength}``; returns the core's form."""
+    if spec is None:
+        return {'kind': 'flat'}
+    if not isinstance(spec, dict):
+        raise TaskError('unknown_terrain', f'terrain must be a mapping, got {spec!r}')
+    spec = dict(spec)
+    if 'type' in spec:
+        spec['kind'] = spec.pop('type')
+    return spec
+
+
+def task_from_dict(d, load_model, base_settings=None):
+    """Validated ``(task, settings, model)`` from a task mapping.
+
+    ``load_model(name, settings)`` returns the ``RobotModel`` (lets callers cache models).
+    Raises :class:`TaskError` with a code and a readable message.
+    """
+    if not isinstance(d, dict):
+        raise TaskError('invalid_task', 'a task must be a mapping with keys ' + ', '.join(TASK_KEYS))
+    unknown = sorted(set(d) - set(TASK_KEYS))
+    if unknown:
+        raise TaskError('invalid_task', f'unknown task key(s): {", ".join(unknown)}')
+    robot = d.get('robot')
+    if robot not in ROBOT_NAMES:
+        raise TaskError('unknown_robot',
+                        f'unknown robot {robot!r}; known: {", ".join(ROBOT_NAMES)}')
+    try:
+        settings = SolverSettings.from_dict(d.get('solver') or {}, base=base_settings)
+    except (ValueError, TypeError) as exc:
+        raise TaskError('invalid_solver_override', str(exc))
+    model = load_model(robot, settings)
+    initial = d.get('initial') or {}
+    goal = d.get('goal') or {}
+    horizon = d.get('horizon') or {}
+    for what, section in (('initial', initial), ('goal', goal), ('horizon', horizon)):
+        if not isinstance(section, dict):
+            raise TaskError('invalid_task', f'{what} must be a mapping')
+    if 'qpos' not in initial:
+        raise TaskError('invalid_state', 'initial.qpos is required')
+    task = make_task(model, terrain=terrain_dict(d.get('terrain')),
+                     initial_qpos=initial.get('qpos'), initial_qvel=initial.get('qvel'),
+                     goal_qpos=goal.get('qpos'), goal_qvel=goal.get('qvel'),
+                     t_min=horizon.get('min'), t_max=horizon.get('max'),
+                     solver=d.get('solver') or {}, name=str(d.get('name', '')))
+    return task, settings, model
+
+
+def load_task_file(path, load_model, base_settings=None):
+    """``task_from_dict`` of a YAML file."""
+    try:
+        with open(path) as f:
+            d = yaml.safe_load(f)
+    except OSError as exc:
+        raise TaskError('invalid_task', f'cannot read task file {path}: {exc}')
+    except yaml.YAMLError as exc:
+        raise TaskError('invalid_task', f'task file {path} is not valid YAML: {exc}')
+    return task_from_dict(d, load_model, base_settings)

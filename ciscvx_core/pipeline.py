@@ -1,0 +1,136 @@
+"""One solve, end to end: robot → transcription → SCP (canonicalizer + Clarabel) → verification.
+
+:func:`solve` is the top-level composition every entry point uses (the CLI's ``solve``, the ROS
+planner, the benchmarks). A failed solve is a value: its status says what happened, and the best
+iterate, its trajectory and its verification report are still returned.
+"""
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import scp
+from .config import SolverSettings
+from .robots import load_robot
+from .transcription.problem import CitoProblem
+from .transcription.trajectory import (Verification, contact_modes, fine_trajectory,
+                                       impact_nodes, verify)
+
+VERIFICATION_FAILED = 'verification_failed'
+
+_MODELS = {}
+_MODELS_LOCK = threading.Lock()
+
+
+def robot_model(name, settings=None):
+    """The ``RobotModel`` for ``name`` with the contact parameters of ``settings``, built once
+    per process (compiled kernels are keyed by the model, so reuse matters)."""
+    settings = settings or SolverSettings()
+    key = (name, settings.friction, settings.restitution)
+    with _MODELS_LOCK:
+        if key not in _MODELS:
+            _MODELS[key] = load_robot(name, friction=settings.friction,
+                                      restitution=settings.restitution)
+        return _MODELS[key]
+
+
+@dataclass(frozen=True, eq=False)
+class SolveResult:
+    """Outcome of :func:`solve`.
+
+    ``status``: an ``ScpStatus`` value (``converged``, ``max_iterations``, ``subproblem_failed``,
+    ``time_limit``, ``canceled``, ``numerical_error``) or ``verification_failed`` (converged at the
+    nodes but not between them). ``valid`` is true only for ``converged``.
+    ``trajectory``: the plan on the fine grid (see ``transcription.trajectory``);
+    ``solution``: the node variables (blocks ``Xm, Xp, U, S, Phi, Gam``).
+    """
+
+    status: str
+    message: str
+    iterations: int
+    solve_time_s: float
+    compile_time_s: float
+    phase_ms: dict
+    delta: float
+    J_px: float
+    J_ep: float
+    cost: float
+    torque_cost: float          # ∫ Σ τ² dt, N² m² s
+    final_time_s: float
+    verification: Verification
+    trajectory: dict
+    solution: dict
+    contact_modes: np.ndarray   # (N−1, nc) 0 none, 1 stick, 2 slip
+    impacts: np.ndarray         # (N, nc) bool
+    history: list
+    model: object
+    task: object
+    settings: SolverSettings
+
+    @property
+    def valid(self):
+        return self.status == scp.ScpStatus.CONVERGED.value
+
+
+def build_problem(task, settings, model=None):
+    """The transcription of ``task``; kernels are shared with earlier tasks of the same robot."""
+    model = model or robot_model(task.robot, settings)
+    return CitoProblem(model, task, settings)
+
+
+def solve(task, settings=None, *, model=None, callback=None, should_stop=None):
+    """Solve ``task`` (a validated ``Task``) with CI-SCvx; returns a :class:`SolveResult`.
+
+    ``callback(IterationRecord)`` runs after every SCP iteration; ``should_stop()`` is polled
+    between iterations (cancel, time limits).
+    """
+    settings = settings or SolverSettings()
+    problem = build_problem(task, settings, model)
+    compile_s = problem.warmup()                       # jit compile or persistent-cache load
+    z0 = problem.initial_guess()
+    res = scp.solve(problem, z0, settings.scp(), callback=callback, should_stop=should_stop)
+    sol = problem.layout.unpack(res.z)
+    t0 = time.perf_counter()
+    trajectory = fine_trajectory(problem, sol)
+    verification = verify(problem, sol)
+    phase_ms = dict(res.phase_ms)
+    phase_ms['verify'] = 1e3 * (time.perf_counter() - t0)
+    status, message = str(res.status.value), res.message
+    if status == scp.ScpStatus.CONVERGED.value and not verification.passed:
+        status, message = VERIFICATION_FAILED, 'converged at the nodes, but ' + verification.report
+    aug = problem.aug
+    y_cost = sol['Xm'][-1, aug.cost] - sol['Xp'][0, aug.cost]
+    torque_cost = float(y_cost * problem.scales.cost * problem.scales.t_nominal)
+    return SolveResult(
+        status=status, message=message, iterations=res.iterations,
+        solve_time_s=res.solve_time_s, compile_time_s=compile_s, phase_ms=phase_ms,
+        delta=res.delta, J_px=res.J_px, J_ep=res.J_ep, cost=res.cost, torque_cost=torque_cost,
+        final_time_s=float(np.sum(sol['S'])), verification=verification,
+        trajectory=trajectory, solution=sol, contact_modes=contact_modes(problem, sol),
+        impacts=impact_nodes(problem, sol), history=list(res.history), model=problem.model,
+        task=task, settings=settings)
+
+
+def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):
+    """Compile (or load from JAX's persistent cache) every kernel a solve of ``robot`` uses, for
+    each terrain kind, so that the first real goal pays no compile time. Returns seconds spent
+    per terrain kind."""
+    from .dynamics.terrain import Terrain
+    from .transcription.task import make_task
+    settings = settings or SolverSettings()
+    model = robot_model(robot, settings)
+    spent = {}
+    for kind in terrain_kinds:
+        t0 = time.perf_counter()
+        terrain = Terrain(kind, 0.05 if kind == 'sinusoid' else 0.0, 1.0)
+        task = make_task(model, terrain=terrain, initial_qpos=model.default_qpos,
+                         goal_qpos=model.default_qpos, t_min=1.0, t_max=2.0)
+        problem = build_problem(task, settings, model)
+        z0 = problem.initial_guess()
+        problem.linearize(z0, settings.delta0)
+        sol = problem.layout.unpack(z0)
+        fine_trajectory(problem, sol)
+        verify(problem, sol)
+        spent[kind] = time.perf_counter() - t0
+    return spent

@@ -1,0 +1,103 @@
+"""The auxiliary system (12) and the time-dilated augmented system (14), for one interval.
+
+Augmented state ``x̃ = (q, v, y)``, ``(nx̃,) = (2 nq + ny,)``. The auxiliary state ``y`` holds
+integrals of normalized integrands divided by the nominal interval length T̄, so that its change
+over one interval is O(1):
+
+* per contact i, five integral cross-complementarity states (Sec. III, eqs. 9–11) for the
+  pairs (φⁿ, sd), (φⁿ, λ), (γ, ρ):
+  ``[φⁿ/F̄, sd/L̄, |λ/V̄|~, γ/V̄, ρ/F̄]`` — λ (eq. 4a) is signed, so its smooth absolute value
+  is integrated (the pair needs a nonnegative integrand, Sec. III);
+* ``N^g = 2`` path-constraint states ``M^g |g(x, u)|_⌉`` (Huber ramp): non-penetration
+  ``Σ_i ramp(-sd_i/L̄)`` and joint limits ``Σ_j ramp(θ_j - θ_j^max) + ramp(θ_j^min - θ_j)``;
+  their increase over an interval is bounded by ε (eq. 13);
+* one cost state, cumulative squared joint torques ``Σ_j τ_j² / C̄`` (objective 17a).
+
+Friction-cone, γ ≥ 0 and φⁿ ≥ 0 are convex in the first-order-hold coefficients, so they are
+kept exactly in the set 𝒰 (17d) rather than as path constraints.
+"""
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+
+from .. import dynamics as dyn
+
+N_CC = 5            # integral cross-complementarity states per contact
+CC_PHI, CC_SD, CC_LAMBDA, CC_GAMMA, CC_RHO = range(N_CC)
+N_PATH = 2          # path-constraint states: penetration, joint limits
+
+
+@dataclass(frozen=True, eq=False)
+class AugmentedLayout:
+    """Index ranges in the augmented state ``x̃ = (q, v, y)``."""
+
+    nq: int
+    nc: int
+
+    @property
+    def nx(self):
+        return 2 * self.nq
+
+    @property
+    def ny(self):
+        return N_CC * self.nc + N_PATH + 1
+
+    @property
+    def nxt(self):
+        return self.nx + self.ny
+
+    @property
+    def cc(self):
+        """Slice of the cross-complementarity states, ``(nc * 5,)`` contact-major."""
+        return slice(self.nx, self.nx + N_CC * self.nc)
+
+    @property
+    def path(self):
+        start = self.nx + N_CC * self.nc
+        return slice(start, start + N_PATH)
+
+    @property
+    def cost(self):
+        return self.nxt - 1
+
+
+def interval_integrands(model, terrain, sc, x, u):
+    """Normalized integrands of the auxiliary system Ω(x, u) of eq. (12), ``(ny,)``.
+
+    ``x (nx,)`` state, ``u (nu,)`` control ``(τ, φ, γ)``.
+    """
+    nq = model.nq
+    q, v = x[:nq], x[nq:]
+    tau, phi, gamma = dyn.split_control(model, u)
+    ck = dyn.contact_kinematics(model, terrain, q, v)
+    phi_t, phi_n = phi[:, 0], phi[:, 1]
+    h_f = sc.smooth * sc.force
+    lam = dyn.lambda_c(ck.vt, phi_t, gamma, h_f)                    # eq. (4a), (nc,)
+    rho = dyn.rho_c(phi_t, phi_n, model.mu, h_f)                    # eq. (4b), (nc,)
+    cc = jnp.stack([phi_n / sc.force,
+                    ck.sd / sc.length,
+                    dyn.smooth_abs(lam / sc.velocity, sc.smooth_velocity),
+                    gamma / sc.velocity,
+                    rho / sc.force], axis=-1).reshape(-1)          # (5 nc,)
+    pen = jnp.sum(dyn.smooth_ramp(-ck.sd / sc.length, sc.ramp))
+    if model.n_joints and bool(model.joint_limited.any()):
+        ang = dyn.joint_angles(model, q)
+        lo, hi = model.joint_range[:, 0], model.joint_range[:, 1]
+        lim = jnp.where(model.joint_limited,
+                        dyn.smooth_ramp(ang - hi, sc.ramp) + dyn.smooth_ramp(lo - ang, sc.ramp),
+                        0.0)
+        lim = jnp.sum(lim)
+    else:
+        lim = jnp.zeros(())
+    cost = jnp.sum(tau ** 2) / sc.cost
+    return jnp.concatenate([cc, jnp.stack([pen, lim, cost])])
+
+
+def augmented_rhs(model, terrain, sc, xt, u):
+    """Physical-time derivative of the augmented state, ``(nx̃,)``: ``(f(x, u), Ω(x, u)/T̄)``.
+
+    The integrator multiplies it by the dilation s = dt/dτ, which gives eq. (14).
+    """
+    x = xt[:model.nx]
+    xdot = dyn.state_derivative(model, terrain, x, u)
+    return jnp.concatenate([xdot, interval_integrands(model, terrain, sc, x, u) / sc.t_nominal])

@@ -1,0 +1,208 @@
+"""The compiled (jitted) kernels of a transcription, shared by every task of the same structure.
+
+A kernel set is keyed by what changes the computation graph — the robot model, the terrain
+kind, N, the substep counts and the smoothing widths — while everything a goal changes (terrain
+amplitude and wavelength, the nominal interval length, the goal values and which coordinates are
+fixed) enters as traced arguments (``params``). So the planner compiles once per robot (or loads
+from JAX's persistent cache) and every later goal runs without compiling.
+"""
+import threading
+from dataclasses import dataclass, replace
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+
+from .. import dynamics as dyn
+from ..dynamics.integrator import interval_sensitivities, rk4_foh, rk4_foh_trajectory
+from . import nodes
+from .augmented import AugmentedLayout, augmented_rhs
+
+
+@dataclass(frozen=True)
+class TracedTerrain:
+    """Terrain with traced parameters (``kind`` stays static); duck-types ``dynamics.Terrain``."""
+
+    kind: str
+    amplitude: object
+    wavelength: object
+
+
+def _bind(model, kind, sc, params):
+    terrain = TracedTerrain(kind, params['amplitude'], params['wavelength'])
+    return terrain, replace(sc, t_nominal=params['t_nominal'])
+
+
+def linearize_all(model, kind, sc, substeps, params, Xm, Xp, U, S, Phi, Gam, delta):
+    """Values and Jacobians of every nonconvex constraint of (17) at one iterate.
+
+    The math is written for one interval / one node (``augmented.py``, ``nodes.py``) and vmapped
+    here, in one place; this is the single jit boundary of an SCP iteration ("linearize all
+    intervals"). Shapes: ``Xm, Xp (N, nx̃)``, ``U (N−1, 2, nu)``, ``S (N−1,)``,
+    ``Phi (N, nc, 2)``, ``Gam (N, nc)``; ``delta`` scalar. Returns ``{'<group>/value': (K, r),
+    '<group>/<term>': (K, r, w)}`` for the groups of ``problem.py``.
+    """
+    terrain, sc = _bind(model, kind, sc, params)
+    nq, nx, nc = model.nq, model.nx, model.n_contacts
+    aug = AugmentedLayout(nq, nc)
+    rhs = partial(augmented_rhs, model, terrain, sc)
+
+    def one_interval(x0, u0, u1, s):
+        return interval_sensitivities(rhs, x0, u0, u1, s, substeps)
+
+    x1, A, B0, B1, Sv = jax.vmap(one_interval)(Xp[:-1], U[:, 0], U[:, 1], S)
+    out = {'dynamics/value': Xm[1:] - x1,
+           'dynamics/0': -A, 'dynamics/1': -jnp.concatenate([B0, B1], axis=-1),
+           'dynamics/2': -Sv[..., None]}
+
+    def impact(xm, vp, phi):
+        return nodes.impact_residual(model, terrain, xm, vp, phi)
+
+    def theta(xm, vp, phi, gam):
+        return nodes.theta(model, terrain, sc, xm, vp, phi, gam, delta)
+
+    xm, vp = Xm[:, :nx], Xp[:, nq:nx]
+    jimp = jax.vmap(jax.jacfwd(impact, argnums=(0, 1, 2)))(xm, vp, Phi)
+    out['impact/value'] = jax.vmap(impact)(xm, vp, Phi)
+    out['impact/0'], out['impact/1'] = jimp[0], jimp[1]
+    out['impact/2'] = jimp[2].reshape(jimp[2].shape[:2] + (2 * nc,))
+    jth = jax.vmap(jax.jacfwd(theta, argnums=(0, 1, 2, 3)))(xm, vp, Phi, Gam)
+    out['theta/value'] = jax.vmap(theta)(xm, vp, Phi, Gam)
+    out['theta/0'], out['theta/1'], out['theta/3'] = jth[0], jth[1], jth[3]
+    out['theta/2'] = jth[2].reshape(jth[2].shape[:2] + (2 * nc,))
+
+    def psi(y_next, y_start):
+        return nodes.psi(nc, y_next, y_start, delta)
+
+    yn, ys = Xm[1:, aug.cc], Xp[:-1, aug.cc]
+    jpsi = jax.vmap(jax.jacfwd(psi, argnums=(0, 1)))(yn, ys)
+    out['psi/value'] = jax.vmap(psi)(yn, ys)
+    out['psi/0'], out['psi/1'] = jpsi
+
+    def goal_fn(x):
+        return nodes.goal_residual(model, x, params['goal_q'], params['mask_q'],
+                                   params['goal_v'], params['mask_v'])
+    out['goal/value'] = goal_fn(Xp[-1, :nx])[None]
+    out['goal/0'] = jax.jacfwd(goal_fn)(Xp[-1, :nx])[None]
+    return out
+
+
+def aux_increments(model, kind, sc, substeps, params, X0, U, S):
+    """Auxiliary-state increments of each interval from zero, ``(N−1, ny)`` (initial guess)."""
+    terrain, sc = _bind(model, kind, sc, params)
+    rhs = partial(augmented_rhs, model, terrain, sc)
+    nx = model.nx
+
+    def inc(x0, u0, u1, s):
+        return rk4_foh(rhs, x0.at[nx:].set(0.0), u0, u1, s, substeps)[nx:]
+    return jax.vmap(inc)(X0, U[:, 0], U[:, 1], S)
+
+
+def dense(model, kind, sc, substeps, params, X0, U, S):
+    """Every substep state of each interval ``(N−1, substeps+1, nx̃)`` and the FOH controls at
+    the same instants ``(N−1, substeps+1, nu)``."""
+    terrain, sc = _bind(model, kind, sc, params)
+    rhs = partial(augmented_rhs, model, terrain, sc)
+
+    def one(x0, u0, u1, s):
+        xs = rk4_foh_trajectory(rhs, x0, u0, u1, s, substeps)
+        tau = jnp.linspace(0.0, 1.0, substeps + 1)[:, None]
+        return xs, (1.0 - tau) * u0 + tau * u1
+    return jax.vmap(one)(X0, U[:, 0], U[:, 1], S)
+
+
+def pointwise(model, kind, sc, seg_local, params, q, v, u):
+    """Outputs at many points, ``q, v (M, nq)``, ``u (M, nu)``: MuJoCo qpos/qvel/qacc, signed
+    distances, contact points and tangential velocities, whole-body COM and link segments
+    (``seg_local (links, 2, 2)``: two points per link in its COM frame, for drawing)."""
+    terrain, sc = _bind(model, kind, sc, params)
+    mass = model.link_mass / model.link_mass.sum()
+
+    def point(qi, vi, ui):
+        qpos, qvel = dyn.to_mujoco(model, qi, vi)
+        vdot = dyn.accelerations(model, terrain, qi, vi, ui)
+        ck = dyn.contact_kinematics(model, terrain, qi, vi)
+        pose = qi.reshape(-1, 3)
+        com = mass @ pose[:, :2]
+        c, s_ = jnp.cos(pose[:, 2]), jnp.sin(pose[:, 2])
+        R = jnp.stack([jnp.stack([c, s_], -1), jnp.stack([-s_, c], -1)], -2)   # (links, 2, 2)
+        seg = pose[:, None, :2] + jnp.einsum('lij,lkj->lki', R, seg_local)
+        return (qpos, qvel, dyn.qacc_to_mujoco(model, qi, vi, vdot), ck.sd, ck.p, ck.vt, com,
+                seg)
+    return jax.vmap(point)(q, v, u)
+
+
+def verification_points(model, kind, sc, params, X, U):
+    """Per point of a dense grid ``X (..., nx̃)``, ``U (..., nu)``: joint drift, sd, φⁿ, λ, γ,
+    ρ and the friction-cone margin |φᵗ| − μφⁿ (each ``(..., nc)`` or scalar)."""
+    terrain, sc = _bind(model, kind, sc, params)
+    nq, nx = model.nq, model.nx
+    h_f = sc.smooth * sc.force
+
+    def point(x, u):
+        q, v = x[:nq], x[nq:nx]
+        _, phi, gamma = dyn.split_control(model, u)
+        ck = dyn.contact_kinematics(model, terrain, q, v)
+        lam = dyn.lambda_c(ck.vt, phi[:, 0], gamma, h_f)
+        rho = dyn.rho_c(phi[:, 0], phi[:, 1], model.mu, h_f)
+        drift = (jnp.max(jnp.abs(dyn.joint_constraints(model, q))) if model.n_joints
+                 else jnp.zeros(()))
+        return drift, ck.sd, phi[:, 1], lam, gamma, rho, jnp.abs(phi[:, 0]) - model.mu * phi[:, 1]
+    flat = X.reshape((-1, X.shape[-1])), U.reshape((-1, U.shape[-1]))
+    out = jax.vmap(point)(*flat)
+    return tuple(o.reshape(X.shape[:-1] + o.shape[1:]) for o in out)
+
+
+@dataclass(frozen=True, eq=False)
+class Kernels:
+    linearize: object
+    aux_increments: object
+    dense: object
+    dense_verify: object
+    pointwise: object
+    verification_points: object
+
+
+_CACHE = {}
+_LOCK = threading.Lock()
+
+
+def link_segment_points(model):
+    """Two drawing points per link in its COM frame ``(links, 2, 2)``: the farthest pair among
+    its joint anchors and contact points (the COM and one point for a leaf link)."""
+    import numpy as np
+    segs = []
+    for link in range(model.n_links):
+        pts = [model.joint_anchor_child[j] for j in range(model.n_joints)
+               if model.joint_child[j] == link]
+        pts += [model.joint_anchor_parent[j] for j in range(model.n_joints)
+                if model.joint_parent[j] == link]
+        pts += [model.contact_local_com[i] for i in range(model.n_contacts)
+                if model.contact_link[i] == link]
+        pts = [np.asarray(p, dtype=float) for p in pts] or [np.zeros(2)]
+        if len(pts) == 1:
+            pts.append(-pts[0] if np.any(pts[0]) else np.array([0.05, 0.0]))
+        best = max(((a, b) for a in pts for b in pts), key=lambda ab: np.sum((ab[0] - ab[1]) ** 2))
+        segs.append(np.stack(best))
+    return np.array(segs)
+
+
+def kernels_for(model, kind, sc, substeps, verify_substeps):
+    """The jitted kernels for this structure, built once per process (thread-safe)."""
+    key = (id(model), kind, sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, int(substeps),
+           int(verify_substeps))
+    with _LOCK:
+        k = _CACHE.get(key)
+        if k is None:
+            args = (model, kind, sc)
+            k = Kernels(
+                linearize=jax.jit(partial(linearize_all, *args, int(substeps))),
+                aux_increments=jax.jit(partial(aux_increments, *args, int(substeps))),
+                dense=jax.jit(partial(dense, *args, int(substeps))),
+                dense_verify=jax.jit(partial(dense, *args, int(verify_substeps))),
+                pointwise=jax.jit(partial(pointwise, *args, link_segment_points(model))),
+                verification_points=jax.jit(partial(verification_points, *args)))
+            _CACHE[key] = (model, k)   # keep the model alive so its id stays unique
+        else:
+            k = k[1]
+    return k

@@ -1,0 +1,78 @@
+"""Constraints at one grid node and between the auxiliary states of one interval.
+
+* :func:`impact_residual` — the velocity part of G̃ (17e): post-impact velocity from (6a) with the
+  joint reaction impulse eliminated (pose and auxiliary-state continuity are linear, see
+  ``problem.py``).
+* :func:`theta` — Θ^δ (17f): the impact conditions (6b)–(6e) as relaxed complementarities (16),
+  plus non-penetration at the node.
+* :func:`psi` — the complementarity part of Ψ^{δ,ε} (17c): integral cross-complementarity (11)
+  relaxed by (16). The path part of Ψ, ``Δy^g ≤ ε`` (13), is linear and lives in ``problem.py``.
+
+Every argument of a Fischer–Burmeister function is dimensionless (see ``scales.py``).
+"""
+import jax.numpy as jnp
+
+from .. import dynamics as dyn
+from .augmented import CC_GAMMA, CC_LAMBDA, CC_PHI, CC_RHO, CC_SD, N_CC
+
+
+def impact_residual(model, terrain, x_minus, v_plus, Phi):
+    """``v⁺ − v⁺(q, v⁻, Φ)`` (eq. 6a), ``(nq,)``; ``x_minus (nx,)``, ``v_plus (nq,)``,
+    ``Phi (nc, 2)`` impulses (tangential, normal) in the contact frames."""
+    q, v_minus = x_minus[:model.nq], x_minus[model.nq:]
+    return v_plus - dyn.impact_map(model, terrain, q, v_minus, Phi)
+
+
+def theta(model, terrain, sc, x_minus, v_plus, Phi, Gam, delta):
+    """Θ^δ ≤ 0 at one node, ``(5 nc,)``, contact-major rows per contact:
+
+    1. FB^δ(Φⁿ, sd)                              (6b)
+    2. FB^δ(Φⁿ, |vⁿ(v⁺) + ε vⁿ(v⁻)|~)           (6c) as a complementarity
+    3. FB^δ(Φⁿ, |vᵗ(v⁺) + Γ ∂|Φᵗ|~/∂Φᵗ|~)      (6d) as a complementarity
+    4. FB^δ(Γ, |μΦⁿ|~ − |Φᵗ|~)                  (6e)
+    5. −sd ≤ 0                                   (6b), sd ≥ 0 at the node
+    Φⁿ ≥ 0, Γ ≥ 0 and the friction cone on Φ are convex and kept exactly elsewhere.
+    """
+    nq = model.nq
+    q, v_minus = x_minus[:nq], x_minus[nq:]
+    pre = dyn.contact_kinematics(model, terrain, q, v_minus)
+    post = dyn.contact_kinematics(model, terrain, q, v_plus)
+    Pt, Pn = Phi[:, 0], Phi[:, 1]
+    h_i = sc.smooth * sc.impulse
+    a = Pn / sc.impulse
+    sd = pre.sd / sc.length
+    restitution = dyn.smooth_abs((post.vn + model.restitution * pre.vn) / sc.velocity,
+                                 sc.smooth_velocity)
+    lam = dyn.lambda_c(post.vt, Pt, Gam, h_i) / sc.velocity
+    rho = dyn.rho_c(Pt, Pn, model.mu, h_i) / sc.impulse
+    rows = jnp.stack([dyn.fischer_burmeister(a, sd, delta),
+                      dyn.fischer_burmeister(a, restitution, delta),
+                      dyn.fischer_burmeister(a, dyn.smooth_abs(lam, sc.smooth_velocity), delta),
+                      dyn.fischer_burmeister(Gam / sc.velocity, rho, delta),
+                      -sd], axis=-1)
+    return rows.reshape(-1)
+
+
+def psi(nc, y_next_minus, y_plus, delta):
+    """Relaxed integral cross-complementarity Ψ^δ ≤ 0 over one interval, ``(3 nc,)``.
+
+    ``y_next_minus, y_plus (5 nc,)`` are the cross-complementarity states at the end and start of
+    the interval; their difference is the interval integral of each integrand (eq. 11). Rows per
+    contact: FB^δ(∫φⁿ, ∫sd), FB^δ(∫φⁿ, ∫|λ|~), FB^δ(∫γ, ∫ρ). The nonnegativity of each
+    integral, the other half of (16), is a linear constraint (``problem.py``).
+    """
+    d = (y_next_minus - y_plus).reshape(nc, N_CC)
+    rows = jnp.stack([dyn.fischer_burmeister(d[:, CC_PHI], d[:, CC_SD], delta),
+                      dyn.fischer_burmeister(d[:, CC_PHI], d[:, CC_LAMBDA], delta),
+                      dyn.fischer_burmeister(d[:, CC_GAMMA], d[:, CC_RHO], delta)], axis=-1)
+    return rows.reshape(-1)
+
+
+def goal_residual(model, x, goal_q, mask_q, goal_v, mask_v):
+    """Goal (17g) in MuJoCo's qpos/qvel, ``(nq_mj + nv_mj,)``; ``x (nx,)``.
+
+    ``mask_q (nq_mj,)``, ``mask_v (nv_mj,)`` are 1 for fixed and 0 for free coordinates (free
+    rows are identically zero), so one compiled function serves every goal of a robot.
+    """
+    qpos, qvel = dyn.to_mujoco(model, x[:model.nq], x[model.nq:])
+    return jnp.concatenate([mask_q * (qpos - goal_q), mask_v * (qvel - goal_v)])

@@ -1,0 +1,264 @@
+"""Problem (17) transcribed for the prox-linear SCP: variables, constraint groups, linearization.
+
+Decision variables (physical units; the layout carries the affine scaling of Sec. VI):
+
+==========  ===================  ================================================================
+block       shape                meaning
+==========  ===================  ================================================================
+``Xm``      (N, nx̃)              pre-impact augmented states x̃ₖ⁻ = (qₖ⁻, vₖ⁻, yₖ⁻)
+``Xp``      (N, nx̃)              post-impact augmented states x̃ₖ⁺
+``U``       (N−1, 2, nu)         first-order-hold control at the start/end of each interval
+                                 (C¹ inside an interval, free to jump at nodes)
+``S``       (N−1,)               dilation s = dt/dτ per interval (= interval duration, s)
+``Phi``     (N, nc, 2)           contact impulses (tangential, normal) at the nodes
+``Gam``     (N, nc)              impulse friction multipliers Γ
+==========  ===================  ================================================================
+
+Constraint groups and the equation each implements:
+
+* ``dynamics``   (17b) x̃ₖ₊₁⁻ = F̃(x̃ₖ⁺, Uₖ, Sₖ), multiple shooting, linearized, ℓ1-penalized
+* ``impact``     (17e) velocity part of G̃: v⁺ from the impact map (6a), linearized, penalized
+* ``continuity`` (17e) pose and auxiliary-state continuity across a node (linear, hard)
+* ``theta``      (17f) Θ^δ: (6b)–(6e) relaxed by (16), linearized, penalized
+* ``psi``        (17c) integral cross-complementarity (11) relaxed by (16), linearized, penalized
+* ``cc_nonneg``  (16)  the integrals of each complementarity pair are ≥ 0 (linear, hard)
+* ``path``       (13)  Δyᵍ ≤ ε per interval (linear, hard)
+* ``initial``, ``goal`` (17g) boundary states; the goal is given in MuJoCo qpos (nonlinear in
+  maximal coordinates), so it is linearized and penalized
+* ``horizon``    final-time bounds Σ Sₖ ∈ [t_min, t_max] (linear, hard)
+* ``friction_u``, ``friction_impulse`` — friction cones (SOC, hard); bounds: torque limits
+  (ctrlrange × gear), γ ≥ 0, Γ ≥ 0, φⁿ ≥ 0, Sₖ ∈ 𝒮 (17d)
+
+Objective (17a): cumulative squared joint torques via the cost state, plus an optional final-time
+term.
+"""
+import time
+
+import jax
+import numpy as np
+
+from .. import dynamics as dyn
+from ..canonical import (Block, Bounds, ConvexSubproblem, GroupData, LinearEquality,
+                         LinearInequality, LinearizedEquality, LinearizedInequality, Objective,
+                         SecondOrderCone, SubproblemSettings, VariableLayout)
+from ..scp import Linearization
+from .augmented import N_CC, AugmentedLayout
+from .kernels import kernels_for
+from .scales import task_scales
+
+
+class CitoProblem:
+    """Problem (17) for one robot, terrain and task; implements ``scp.ScpProblem``.
+
+    Built once per (robot, task structure): the layout, the constraint groups and their fixed
+    sparsity pattern, the jitted linearization. ``settings`` is a ``SolverSettings``.
+    """
+
+    def __init__(self, model, task, settings):
+        self.model, self.task, self.settings = model, task, settings
+        self.terrain = task.terrain
+        N = self.N = int(settings.nodes)
+        nq, nx, nc, nu = model.nq, model.nx, model.n_contacts, model.nu
+        self.aug = aug = AugmentedLayout(nq, nc)
+        nxt = aug.nxt
+        self.scales = sc = task_scales(model, task, N, smooth=settings.smooth,
+                                       smooth_velocity=settings.smooth_velocity,
+                                       ramp=settings.ramp)
+        self.x_init = np.concatenate(dyn.from_mujoco(model, task.initial_qpos,
+                                                     task.initial_qvel)).astype(float)
+        mask_q = (~np.isnan(task.goal_qpos)).astype(float)
+        mask_v = (~np.isnan(task.goal_qvel)).astype(float)
+        self.params = dict(amplitude=float(task.terrain.amplitude),
+                           wavelength=float(task.terrain.wavelength),
+                           t_nominal=float(sc.t_nominal),
+                           goal_q=np.nan_to_num(task.goal_qpos), mask_q=mask_q,
+                           goal_v=np.nan_to_num(task.goal_qvel), mask_v=mask_v)
+
+        # --- variable scaling (Sec. VI): physical = scale * scaled
+        ang = np.tile([sc.length, sc.length, 1.0], model.n_links)
+        vel = np.tile([sc.velocity, sc.velocity, sc.angular_velocity], model.n_links)
+        y_interval = np.ones(aug.ny)
+        self.xt_row_scale = 1.0 / np.concatenate([ang, vel, y_interval])
+        x_scale = np.concatenate([ang, vel, y_interval * max(N - 1, 1)])
+        tau_s, _ = sc.torque, None
+        u_scale = np.concatenate([tau_s, np.tile([sc.force, sc.force], nc),
+                                  np.full(nc, sc.velocity)])
+        blocks = [Block('Xm', (N, nxt), x_scale), Block('Xp', (N, nxt), x_scale),
+                  Block('U', (N - 1, 2, nu), np.broadcast_to(u_scale, (2, nu))),
+                  Block('S', (N - 1,), sc.t_nominal),
+                  Block('Phi', (N, nc, 2), sc.impulse), Block('Gam', (N, nc), sc.velocity)]
+        self.layout = layout = VariableLayout(tuple(blocks))
+        iXm, iXp = layout.index('Xm'), layout.index('Xp')
+        iU, iS = layout.index('U'), layout.index('S')
+        iPhi, iGam = layout.index('Phi'), layout.index('Gam')
+        self.idx = dict(Xm=iXm, Xp=iXp, U=iU, S=iS, Phi=iPhi, Gam=iGam)
+
+        groups, const = [], {}
+        # (17b) multiple shooting
+        groups.append(LinearizedEquality(
+            'dynamics', N - 1, nxt,
+            (iXp[:-1], iU.reshape(N - 1, 2 * nu), iS[:, None], iXm[1:]),
+            row_scale=self.xt_row_scale))
+        const['dynamics/3'] = np.broadcast_to(np.eye(nxt), (N - 1, nxt, nxt))
+        # (17e) impact map, velocity part
+        groups.append(LinearizedEquality(
+            'impact', N, nq, (iXm[:, :nx], iXp[:, nq:nx], iPhi.reshape(N, 2 * nc)),
+            row_scale=1.0 / vel))
+        # (17e) continuity of pose and aux states across a node
+        keep = np.concatenate([np.arange(nq), np.arange(nx, nxt)])
+        eye = np.eye(keep.size)
+        groups.append(LinearEquality(
+            'continuity', N, keep.size, (iXp[:, keep], iXm[:, keep]),
+            row_scale=1.0 / np.concatenate([ang, x_scale[nx:]]),
+            data=GroupData(value=None, jac={0: np.broadcast_to(eye, (N,) + eye.shape),
+                                            1: np.broadcast_to(-eye, (N,) + eye.shape)})))
+        # (17f) impact complementarity
+        groups.append(LinearizedInequality(
+            'theta', N, 5 * nc,
+            (iXm[:, :nx], iXp[:, nq:nx], iPhi.reshape(N, 2 * nc), iGam),
+            row_scale=settings.row_scale_complementarity))
+        # (17c) integral cross-complementarity, and (16) nonnegativity of each integral
+        ncc = N_CC * nc
+        groups.append(LinearizedInequality('psi', N - 1, 3 * nc,
+                                           (iXm[1:, aug.cc], iXp[:-1, aug.cc]),
+                                           row_scale=settings.row_scale_complementarity))
+        eye = np.eye(ncc)
+        groups.append(LinearInequality(
+            'cc_nonneg', N - 1, ncc, (iXm[1:, aug.cc], iXp[:-1, aug.cc]),
+            data=GroupData(value=None, jac={0: np.broadcast_to(-eye, (N - 1, ncc, ncc)),
+                                            1: np.broadcast_to(eye, (N - 1, ncc, ncc))})))
+        # (13) continuous-time path constraints: Δyᵍ ≤ ε
+        npath = aug.path.stop - aug.path.start
+        eye = np.eye(npath)
+        groups.append(LinearInequality(
+            'path', N - 1, npath, (iXm[1:, aug.path], iXp[:-1, aug.path]),
+            data=GroupData(value=np.full((N - 1, npath), -settings.eps_path),
+                           jac={0: np.broadcast_to(eye, (N - 1, npath, npath)),
+                                1: np.broadcast_to(-eye, (N - 1, npath, npath))})))
+        # (17g) initial state (aux states start at zero)
+        xt0 = np.concatenate([self.x_init, np.zeros(aug.ny)])
+        groups.append(LinearEquality(
+            'initial', 1, nxt, (iXm[:1],), row_scale=1.0 / x_scale,
+            data=GroupData(value=-xt0[None], jac={0: np.eye(nxt)[None]})))
+        goal_scale = np.concatenate([[1.0 / self._qpos_scale(i) for i in range(model.nq_mj)],
+                                     [1.0 / self._qvel_scale(i) for i in range(model.nv_mj)]])
+        groups.append(LinearizedEquality('goal', 1, goal_scale.size, (iXp[-1:, :nx],),
+                                         row_scale=goal_scale))
+        # final-time bounds
+        ones = np.ones((1, N - 1))
+        groups.append(LinearInequality(
+            'horizon', 1, 2, (iS[None, :],), row_scale=1.0 / task.t_max,
+            data=GroupData(value=np.array([[-task.t_max, task.t_min]]),
+                           jac={0: np.concatenate([ones, -ones])[None]})))
+        # (17d) friction cones on the FOH coefficients and on the impulses
+        na = model.n_act
+        phi_t = iU[:, :, na:na + 2 * nc:2].reshape(-1)
+        phi_n = iU[:, :, na + 1:na + 2 * nc:2].reshape(-1)
+        mu_u = np.tile(model.mu, 2 * (N - 1))
+        groups.append(SecondOrderCone('friction_u', phi_t.size, phi_t[:, None], phi_n, mu_u))
+        groups.append(SecondOrderCone('friction_impulse', N * nc,
+                                      iPhi[:, :, 0].reshape(-1, 1), iPhi[:, :, 1].reshape(-1),
+                                      np.tile(model.mu, N)))
+        s_lo = min(settings.dilation_min * sc.t_nominal, task.t_min / (N - 1))
+        s_hi = max(settings.dilation_max * sc.t_nominal, task.t_max / (N - 1))
+        groups += [
+            Bounds(iU[:, :, :na].reshape(-1), np.tile(model.tau_min, 2 * (N - 1)),
+                   np.tile(model.tau_max, 2 * (N - 1)), name='torque'),
+            Bounds(iU[:, :, na + 2 * nc:].reshape(-1), 0.0, np.inf, name='gamma'),
+            Bounds(phi_n, 0.0, np.inf, name='phi_n'),
+            Bounds(iPhi[:, :, 1].reshape(-1), 0.0, np.inf, name='impulse_n'),
+            Bounds(iGam.reshape(-1), 0.0, np.inf, name='Gamma'),
+            Bounds(iS, s_lo, s_hi, name='dilation')]
+        self.groups = groups
+        self._const = const
+
+        # (17a) objective: Σ_k Δ(cost state) = y_cost(N⁻) − y_cost(1⁺), plus final time.
+        linear = np.zeros(layout.n)
+        linear[iXm[-1, aug.cost]] += settings.w_torque
+        linear[iXp[0, aug.cost]] -= settings.w_torque
+        if settings.w_time:
+            linear[iS] += settings.w_time / sc.t_nominal
+        self.objective = Objective(diag=np.zeros(layout.n), linear=linear)
+
+        self.kernels = kernels_for(model, self.terrain.kind, sc, settings.substeps,
+                                   settings.verify_substeps)
+        self._sub = None
+
+    # -- scales of MuJoCo coordinates for the goal rows
+    def _qpos_scale(self, i):
+        return self.scales.length if i in tuple(self.model.root_qposadr[:2]) else 1.0
+
+    def _qvel_scale(self, i):
+        if i in tuple(self.model.root_dofadr[:2]):
+            return self.scales.velocity
+        return self.scales.angular_velocity
+
+    # -- ScpProblem protocol
+    def subproblem(self):
+        if self._sub is None:
+            s = self.settings
+            self._sub = ConvexSubproblem(self.layout, self.groups, settings=SubproblemSettings(
+                tol_feas=s.clarabel_tol, tol_gap_abs=s.clarabel_tol, tol_gap_rel=s.clarabel_tol,
+                max_iter=s.clarabel_max_iter))
+        return self._sub
+
+    def linearize(self, zbar, delta):
+        t0 = time.perf_counter()
+        b = self.layout.unpack(np.asarray(zbar, dtype=float))
+        out = self.kernels.linearize(self.params, b['Xm'], b['Xp'], b['U'], b['S'], b['Phi'],
+                                     b['Gam'], float(delta))
+        out = jax.device_get(out)
+        out.update(self._const)
+        finite = all(bool(np.all(np.isfinite(v))) for v in out.values())
+        data = {}
+        for key, arr in out.items():
+            group, item = key.split('/')
+            entry = data.setdefault(group, {'value': None, 'jac': {}})
+            if item == 'value':
+                entry['value'] = np.asarray(arr)
+            else:
+                entry['jac'][int(item)] = np.asarray(arr)
+        data = {g: GroupData(value=e['value'], jac=e['jac']) for g, e in data.items()}
+        ms = 1e3 * (time.perf_counter() - t0)
+        return Linearization(data=data, objective=self.objective,
+                             timings={'linearize_ms': ms}, finite=finite)
+
+    def warmup(self):
+        """Compile (or load from the persistent cache) the linearization; returns seconds."""
+        t0 = time.perf_counter()
+        self.linearize(self.initial_guess(), self.settings.delta0)
+        return time.perf_counter() - t0
+
+    # -- initialization (Sec. VI): interpolated poses, zero velocities and torques, contact
+    #    forces and impulses sampled from the friction cone (seeded)
+    def initial_guess(self, seed=None):
+        model, task, N, sc = self.model, self.task, self.N, self.scales
+        rng = np.random.default_rng(self.settings.seed if seed is None else seed)
+        q0 = task.initial_qpos
+        qf = np.where(np.isnan(task.goal_qpos), q0, task.goal_qpos)
+        xs = []
+        for k in range(N):
+            a = k / (N - 1)
+            q, _ = dyn.from_mujoco(model, (1 - a) * q0 + a * qf, np.zeros(model.nv_mj))
+            xs.append(np.concatenate([np.asarray(q), np.zeros(model.nq)]))
+        xs = np.array(xs)
+        xs[0] = self.x_init
+        nc, na, nu = model.n_contacts, model.n_act, model.nu
+        U = np.zeros((N - 1, 2, nu))
+        mu = model.mu
+
+        def cone_samples(shape, scale):
+            n = rng.uniform(0.0, scale, size=shape + (nc,))
+            t = rng.uniform(-1.0, 1.0, size=shape + (nc,)) * mu * n
+            return np.stack([t, n], axis=-1)
+
+        U[:, :, na:na + 2 * nc] = cone_samples((N - 1, 2), sc.force / nc).reshape(N - 1, 2, -1)
+        Phi = cone_samples((N,), 0.1 * sc.impulse / nc)
+        S = np.full(N - 1, sc.t_nominal)
+        S *= np.clip(np.sum(S), task.t_min, task.t_max) / np.sum(S)
+        # auxiliary states: integrate the guess interval by interval and accumulate
+        xt = np.concatenate([xs, np.zeros((N, self.aug.ny))], axis=1)
+        dy = np.asarray(self.kernels.aux_increments(self.params, xt[:-1], U, S))
+        xt[1:, self.aug.nx:] = np.cumsum(dy, axis=0)
+        return self.layout.pack(dict(Xm=xt, Xp=xt.copy(), U=U, S=S, Phi=Phi,
+                                     Gam=np.zeros((N, nc))))

@@ -1,0 +1,103 @@
+"""A planning task: robot, terrain, boundary states and horizon, validated before any solve.
+
+Validation failures raise :class:`TaskError` with a machine-readable ``code`` (mapped to
+``ciscvx_interfaces/ErrorCode`` by the ROS layer) and a readable message.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..dynamics.terrain import Terrain, terrain_from_dict
+
+
+class TaskError(ValueError):
+    """A task that cannot be solved as given. ``code`` is one of :data:`TASK_ERROR_CODES`."""
+
+    def __init__(self, code, message):
+        super().__init__(message)
+        self.code = code
+        self.message = message
+
+
+TASK_ERROR_CODES = ('unknown_robot', 'unknown_terrain', 'invalid_state', 'goal_outside_limits',
+                    'invalid_horizon', 'invalid_solver_override', 'invalid_task')
+
+
+@dataclass(frozen=True, eq=False)
+class Task:
+    """Boundary conditions of problem (17g) and the horizon bounds, in MuJoCo coordinates.
+
+    ``initial_qpos (nq_mj,)``, ``initial_qvel (nv_mj,)``; ``goal_qpos (nq_mj,)`` and
+    ``goal_qvel (nv_mj,)`` with NaN marking free coordinates.
+    """
+
+    robot: str
+    terrain: Terrain
+    initial_qpos: np.ndarray
+    initial_qvel: np.ndarray
+    goal_qpos: np.ndarray
+    goal_qvel: np.ndarray
+    t_min: float
+    t_max: float
+    solver: dict = field(default_factory=dict)   # solver overrides as given (validated later)
+    name: str = ''
+
+
+def _vector(value, length, what, allow_nan):
+    try:
+        arr = np.asarray(value if value is not None else [], dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise TaskError('invalid_state', f'{what} must be a list of numbers')
+    if arr.size != length:
+        raise TaskError('invalid_state', f'{what} has {arr.size} entries, the robot needs {length}')
+    bad = np.isinf(arr) | (np.isnan(arr) if not allow_nan else False)
+    if np.any(bad):
+        raise TaskError('invalid_state',
+                        f'{what} has non-finite entries at {np.flatnonzero(bad).tolist()}')
+    return arr
+
+
+def _none_to_nan(values):
+    if values is None:
+        return None
+    return [np.nan if v is None else v for v in values]
+
+
+def make_task(model, *, terrain, initial_qpos, initial_qvel=None, goal_qpos=None,
+              goal_qvel=None, t_min=None, t_max=None, solver=None, name=''):
+    """Build and validate a :class:`Task` for ``model`` (a ``RobotModel``).
+
+    ``initial_qvel`` empty or None means zeros; ``goal_qvel`` empty or None means all free.
+    """
+    if not isinstance(terrain, Terrain):
+        try:
+            terrain = terrain_from_dict(terrain if terrain is not None else {'type': 'flat'})
+        except (ValueError, TypeError, KeyError) as exc:
+            raise TaskError('unknown_terrain', f'terrain: {exc}')
+    nq, nv = model.nq_mj, model.nv_mj
+    q0 = _vector(initial_qpos, nq, 'initial qpos', allow_nan=False)
+    v0 = (np.zeros(nv) if initial_qvel is None or len(initial_qvel) == 0
+          else _vector(initial_qvel, nv, 'initial qvel', allow_nan=False))
+    qf = _vector(_none_to_nan(goal_qpos) if goal_qpos is not None else [np.nan] * nq,
+                 nq, 'goal qpos', allow_nan=True)
+    vf = (np.full(nv, np.nan) if goal_qvel is None or len(goal_qvel) == 0
+          else _vector(_none_to_nan(goal_qvel), nv, 'goal qvel', allow_nan=True))
+    for what, q in (('initial', q0), ('goal', qf)):
+        for j, adr in enumerate(model.joint_qposadr):
+            if not model.joint_limited[j] or np.isnan(q[adr]):
+                continue
+            lo, hi = model.joint_range[j]
+            if not lo - 1e-9 <= q[adr] <= hi + 1e-9:
+                raise TaskError('goal_outside_limits',
+                                f'{what} position of joint {model.joint_names_hinge[j]} is '
+                                f'{q[adr]:.4g}, outside its range [{lo:.4g}, {hi:.4g}]')
+    try:
+        t_min, t_max = float(t_min), float(t_max)
+    except (TypeError, ValueError):
+        raise TaskError('invalid_horizon', 'horizon needs numeric min and max (seconds)')
+    if not (np.isfinite(t_min) and np.isfinite(t_max)) or t_min <= 0 or t_max < t_min:
+        raise TaskError('invalid_horizon',
+                        f'horizon bounds must satisfy 0 < min <= max, got [{t_min}, {t_max}]')
+    return Task(robot=model.name, terrain=terrain, initial_qpos=q0, initial_qvel=v0,
+                goal_qpos=qf, goal_qvel=vf, t_min=t_min, t_max=t_max,
+                solver=dict(solver or {}), name=name)

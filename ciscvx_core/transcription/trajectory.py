@@ -1,0 +1,130 @@
+"""Dense trajectories of a solution and their continuous-time verification.
+
+:func:`fine_trajectory` re-integrates every interval from its post-impact node state with the
+plan's own first-order-hold controls and dilation, returning every substep state; a node with an
+impact appears twice (pre-, then post-impact). :func:`verify` does the same on a much finer grid
+and reports the largest violations between nodes (the figures of ``summary.json``).
+"""
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .. import dynamics as dyn
+from .augmented import CC_GAMMA, CC_PHI, N_CC
+
+
+def _dense(problem, sol, fine=False):
+    """Per interval: states ``(N−1, substeps+1, nx̃)`` and FOH controls at the same τ."""
+    fn = problem.kernels.dense_verify if fine else problem.kernels.dense
+    xs, us = fn(problem.params, sol['Xp'][:-1], sol['U'], sol['S'])
+    return np.asarray(xs), np.asarray(us)
+
+
+def impact_nodes(problem, sol, threshold=1e-3):
+    """``(N, nc)`` bool: a normal impulse above ``threshold``·Φ̄ acts at that node and contact."""
+    return sol['Phi'][:, :, 1] > threshold * problem.scales.impulse
+
+
+def contact_modes(problem, sol, dense_u=None, threshold=1e-3):
+    """Contact mode per interval and contact, ``(N−1, nc)``: 0 none, 1 stick, 2 slip.
+
+    In contact when the interval integral of φⁿ is above ``threshold`` (normalized); slipping
+    when, in contact, the integral of γ (the max-dissipation multiplier) is above it too.
+    """
+    aug = problem.aug
+    d = (sol['Xm'][1:, aug.cc] - sol['Xp'][:-1, aug.cc]).reshape(problem.N - 1, -1, N_CC)
+    contact = d[:, :, CC_PHI] > threshold
+    slip = d[:, :, CC_GAMMA] > threshold
+    return np.where(contact, np.where(slip, 2, 1), 0).astype(np.uint8)
+
+
+def fine_trajectory(problem, sol):
+    """The plan on the fine grid (every RK substep). Returns a dict of arrays (see io.npz)."""
+    model, N = problem.model, problem.N
+    substeps = int(problem.settings.substeps)
+    xs, us = _dense(problem, sol)
+    imp = impact_nodes(problem, sol).any(axis=1)
+    t_nodes = np.concatenate([[0.0], np.cumsum(sol['S'])])
+    taus = np.linspace(0.0, 1.0, substeps + 1)
+    T, X, Uf = [], [], []
+    for k in range(N - 1):
+        if k > 0 and imp[k]:   # pre-impact copy of node k: end of the previous interval
+            T.append(t_nodes[k])
+            X.append(xs[k - 1, -1])
+            Uf.append(us[k - 1, -1])
+        T.extend(t_nodes[k] + sol['S'][k] * taus[:-1])
+        X.extend(xs[k, :-1])
+        Uf.extend(us[k, :-1])
+    T.append(t_nodes[-1])
+    X.append(xs[-1, -1])
+    Uf.append(us[-1, -1])
+    if imp[-1]:
+        T.append(t_nodes[-1])
+        X.append(sol['Xp'][-1])
+        Uf.append(us[-1, -1])
+    X, Uf = np.array(X), np.array(Uf)
+    nq, nx = model.nq, model.nx
+    q, v = X[:, :nq], X[:, nq:nx]
+    qpos, qvel, qacc, sd, cp, vt, com, seg = (
+        np.asarray(a) for a in problem.kernels.pointwise(problem.params, q, v, Uf))
+    na, nc = model.n_act, model.n_contacts
+    tau = Uf[:, :na]
+    force = Uf[:, na:na + 2 * nc].reshape(-1, nc, 2)
+    return dict(t=np.array(T), t_nodes=t_nodes, qpos=qpos, qvel=qvel, qacc=qacc,
+                tau=tau, ctrl=tau / model.actuator_gear, contact_force=force,
+                gamma=Uf[:, na + 2 * nc:], contact_impulse=sol['Phi'], sd=sd, xmax=q, xt=X,
+                contact_point=cp, contact_vt=vt, com=com, link_segments=seg,
+                friction_margin=model.mu * force[:, :, 1] - np.abs(force[:, :, 0]))
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Largest continuous-time violations of a plan (see ``summary.json``'s ``verification``)."""
+
+    passed: bool
+    max_shooting_defect: float     # scaled state units, fine re-integration vs node state
+    max_joint_drift: float         # m
+    max_penetration: float         # m
+    max_complementarity: float     # normalized cross products of the pairs between nodes
+    max_friction_cone: float       # N
+    goal_distance: float           # MuJoCo coordinate units (m or rad)
+    report: str
+
+    def as_dict(self):
+        return asdict(self)
+
+
+def verify(problem, sol):
+    """Re-integrate each interval with ``verify_substeps`` and measure what holds between nodes.
+
+    Tolerances come from the settings (``tol_*``); ``passed`` needs all of them.
+    """
+    model, sc, s = problem.model, problem.scales, problem.settings
+    nq, nx = model.nq, model.nx
+    xs, us = _dense(problem, sol, fine=True)
+    defect = (xs[:, -1, :nx] - sol['Xm'][1:, :nx]) * problem.xt_row_scale[:nx]
+    drift, sd, phin, lam, gamma, rho, cone = (
+        np.asarray(a) for a in problem.kernels.verification_points(problem.params, xs, us))
+    pen = float(max(0.0, -sd.min()))
+    # cross-complementarity (8): for each interval, (max a)·(max b) over the interval
+    pos = lambda a: np.maximum(a, 0.0)  # noqa: E731
+    pairs = [(pos(phin) / sc.force, pos(sd) / sc.length),
+             (pos(phin) / sc.force, np.abs(lam) / sc.velocity),
+             (pos(gamma) / sc.velocity, pos(rho) / sc.force)]
+    comp = max(float(np.max(a.max(axis=1) * b.max(axis=1))) for a, b in pairs)
+    qpos_f, qvel_f = dyn.to_mujoco(model, sol['Xp'][-1, :nq], sol['Xp'][-1, nq:nx])
+    p = problem.params
+    gd = np.concatenate([np.abs(np.asarray(qpos_f) - p['goal_q'])[p['mask_q'] > 0],
+                         np.abs(np.asarray(qvel_f) - p['goal_v'])[p['mask_v'] > 0]])
+    figures = dict(max_shooting_defect=float(np.abs(defect).max()),
+                   max_joint_drift=float(drift.max()), max_penetration=pen,
+                   max_complementarity=comp,
+                   max_friction_cone=float(max(0.0, cone.max())),
+                   goal_distance=float(gd.max()) if gd.size else 0.0)
+    tols = dict(max_shooting_defect=s.tol_defect, max_joint_drift=s.tol_joint_drift,
+                max_penetration=s.tol_penetration, max_complementarity=s.tol_complementarity,
+                max_friction_cone=s.tol_friction_cone * sc.force, goal_distance=s.tol_goal)
+    failed = [f'{k} = {v:.3g} > {tols[k]:.3g}' for k, v in figures.items()
+              if not np.isfinite(v) or v > tols[k]]
+    report = 'all continuous-time checks passed' if not failed else '; '.join(failed)
+    return Verification(passed=not failed, report=report, **figures)

@@ -1,0 +1,12 @@
+# Five-link biped on a sinusoidal surface: from standing, walk 1 m forward.
+# Joint order: rootx, rootz, rooty, hip_left, knee_left, hip_right, knee_right.
+name: biped_sinusoid
+robot: biped
+terrain: {type: sinusoid, amplitude: 0.05, wavelength: 1.0}
+initial:
+  qpos: [0.0, -0.274, 0.0, -0.2, 0.2, -0.2, 0.2]
+  qvel: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+goal:
+  qpos: [1.0, null, 0.0, null, null, null, null]   # forward 1 m, torso upright
+horizon: {min: 1.0, max: 4.0}
+solver: {nodes: 15, substeps: 10, seed: 0}
