@@ -37,7 +37,8 @@ def task_from_dict(d, load_model, base_settings=None):
     Raises :class:`TaskError` with a code and a readable message.
     """
     if not isinstance(d, dict):
-        raise TaskError('invalid_task', 'a task must be a mapping with keys ' + ', '.join(TASK_KEYS))
+        raise TaskError('invalid_task',
+                        'a task must be a mapping with keys ' + ', '.join(TASK_KEYS))
     unknown = sorted(set(d) - set(TASK_KEYS))
     if unknown:
         raise TaskError('invalid_task', f'unknown task key(s): {", ".join(unknown)}')

@@ -49,7 +49,8 @@ def _vector(value, length, what, allow_nan):
     except (TypeError, ValueError):
         raise TaskError('invalid_state', f'{what} must be a list of numbers')
     if arr.size != length:
-        raise TaskError('invalid_state', f'{what} has {arr.size} entries, the robot needs {length}')
+        raise TaskError('invalid_state',
+                        f'{what} has {arr.size} entries, the robot needs {length}')
     bad = np.isinf(arr) | (np.isnan(arr) if not allow_nan else False)
     if np.any(bad):
         raise TaskError('invalid_state',
