@@ -1,0 +1,141 @@
+"""Problem (17) transcription: derivatives, validation, initial guess, verification, outputs."""
+import json
+
+import numpy as np
+import pytest
+
+import ciscvx_core  # noqa: F401  (float64, XLA flags)
+from ciscvx_core.config import SolverSettings
+from ciscvx_core.io.outputs import solution_arrays, write_outputs
+from ciscvx_core.io.tasks import task_from_dict
+from ciscvx_core.pipeline import build_problem, robot_model, solve
+from ciscvx_core.transcription.task import TaskError, make_task
+from ciscvx_core.transcription.trajectory import verify
+
+SMALL = dict(nodes=4, substeps=3, verify_substeps=12, max_iterations=3)
+
+
+def _monopod_task(model, dx=0.3):
+    goal = np.full(model.nq_mj, np.nan)
+    goal[0] = model.default_qpos[0] + dx
+    return make_task(model, terrain={'kind': 'flat'}, initial_qpos=model.default_qpos,
+                     goal_qpos=goal, t_min=0.4, t_max=1.0)
+
+
+@pytest.fixture(scope='module')
+def small():
+    settings = SolverSettings(**SMALL)
+    model = robot_model('monopod', settings)
+    problem = build_problem(_monopod_task(model), settings, model)
+    return settings, model, problem
+
+
+def test_linearization_matches_central_differences(small):
+    """Every linearized group's Jacobian blocks against central differences of its values."""
+    _, _, p = small
+    rng = np.random.default_rng(3)
+    z = p.initial_guess() + 1e-2 * p.layout.scale * rng.standard_normal(p.layout.n)
+    delta = 0.05
+    lin = p.linearize(z, delta)
+    groups = {g.name: g for g in p.groups}
+    for name in ('dynamics', 'impact', 'theta', 'psi', 'goal'):
+        dz = rng.standard_normal(p.layout.n) * p.layout.scale
+        h = 1e-6
+        fd = (p.linearize(z + h * dz, delta).data[name].value
+              - p.linearize(z - h * dz, delta).data[name].value) / (2 * h)
+        pred = sum(np.einsum('krw,kw->kr', lin.data[name].jac[i], dz[t.cols])
+                   for i, t in enumerate(groups[name].terms))
+        scale = np.abs(fd).max()
+        assert scale > 0, name
+        assert np.abs(fd - pred).max() <= 1e-6 * scale, name
+
+
+def test_initial_guess_follows_the_paper(small):
+    settings, model, p = small
+    z0 = p.initial_guess()
+    assert np.array_equal(z0, p.initial_guess()), 'seeded: the guess must be reproducible'
+    assert not np.array_equal(z0, p.initial_guess(seed=settings.seed + 1))
+    b = p.layout.unpack(z0)
+    nq, na = model.nq, model.n_act
+    np.testing.assert_allclose(b['Xm'][0, :model.nx], p.x_init)
+    assert np.all(b['Xm'][1:, nq:model.nx] == 0.0), 'zero velocities'
+    assert np.all(b['U'][:, :, :na] == 0.0), 'zero torques'
+    phi = b['U'][:, :, na:na + 2 * model.n_contacts].reshape(-1, 2)
+    assert np.all(phi[:, 1] >= 0) and np.all(np.abs(phi[:, 0]) <= model.mu[0] * phi[:, 1])
+    assert np.ptp(phi[:, 1]) > 0, 'forces are sampled, not constant'
+    # poses interpolated: the last node reaches the goal's fixed coordinate
+    from ciscvx_core.dynamics import to_mujoco
+    qpos_end, _ = to_mujoco(model, b['Xp'][-1, :nq], b['Xp'][-1, nq:model.nx])
+    assert float(qpos_end[0]) == pytest.approx(model.default_qpos[0] + 0.3, abs=1e-12)
+    assert p.params['mask_q'].tolist() == [1.0, 0.0, 0.0, 0.0]
+
+
+def test_verification_catches_penetration(small):
+    """Lowering the standing robot 5 mm must show up as ~5 mm penetration between nodes."""
+    _, model, p = small
+    b = p.layout.unpack(p.initial_guess())
+    for blk in ('Xm', 'Xp'):
+        b[blk][:, 1:model.nq:3] -= 0.005        # every link's z down by 5 mm
+        b[blk][:, model.nq:model.nx] = 0.0
+    b['U'][:] = 0.0
+    b['S'][:] = 1e-3          # 1 ms intervals: the free fall while re-integrating is ~5 µm
+    v = verify(p, b)
+    assert not v.passed
+    assert v.max_penetration == pytest.approx(0.005, abs=2e-3)
+    assert 'max_penetration' in v.report
+
+
+@pytest.mark.parametrize('change, code', [
+    (dict(robot='hexapod'), 'unknown_robot'),
+    (dict(terrain={'type': 'stairs'}), 'unknown_terrain'),
+    (dict(terrain={'type': 'sinusoid', 'amplitude': 0.1, 'wavelength': 0.0}), 'unknown_terrain'),
+    (dict(initial={'qpos': [0.0, 0.0, 0.0]}), 'invalid_state'),
+    (dict(initial={'qpos': [0.0, float('nan'), 0.1, -0.3]}), 'invalid_state'),
+    (dict(goal={'qpos': [1.0, None, None, 3.0]}), 'goal_outside_limits'),
+    (dict(horizon={'min': 2.0, 'max': 1.0}), 'invalid_horizon'),
+    (dict(horizon={'min': 0.0, 'max': 1.0}), 'invalid_horizon'),
+    (dict(solver={'nodes': 1}), 'invalid_solver_override'),
+    (dict(solver={'no_such_setting': 1}), 'invalid_solver_override'),
+    (dict(extra_key=1), 'invalid_task'),
+])
+def test_task_validation_names_the_problem(change, code):
+    task = dict(robot='monopod', terrain={'type': 'flat'},
+                initial={'qpos': [0.0, -0.0788, 0.15, -0.3]},
+                goal={'qpos': [1.0, None, None, None]}, horizon={'min': 1.0, 'max': 2.0})
+    task.update(change)
+    with pytest.raises(TaskError) as err:
+        task_from_dict(task, robot_model)
+    assert err.value.code == code
+    assert err.value.message
+
+
+def test_small_solve_reports_honestly_and_writes_the_contract(small, tmp_path):
+    """A solve cut at 3 iterations is a value: status, best iterate, verification, files."""
+    settings, model, p = small
+    records = []
+    result = solve(p.task, settings, model=model, callback=records.append)
+    assert result.status == 'max_iterations' and not result.valid
+    assert [r.iteration for r in records] == [1, 2, 3]
+    N, M = settings.nodes, result.trajectory['t'].size
+    assert result.trajectory['t_nodes'].shape == (N,)
+    assert np.all(np.diff(result.trajectory['t']) >= 0)
+    assert result.final_time_s == pytest.approx(result.trajectory['t'][-1])
+    arrays = solution_arrays(result)
+    for key, shape in dict(qpos=(M, model.nq_mj), qvel=(M, model.nv_mj), qacc=(M, model.nv_mj),
+                           ctrl=(M, model.n_act), tau=(M, model.n_act),
+                           contact_force=(M, model.n_contacts, 2),
+                           contact_impulse=(N, model.n_contacts, 2), sd=(M, model.n_contacts),
+                           xmax=(M, model.nq), contact_local=(model.n_contacts, 3)).items():
+        assert arrays[key].shape == shape, key
+    np.testing.assert_allclose(arrays['ctrl'] * model.actuator_gear, arrays['tau'])
+    np.testing.assert_allclose(arrays['qpos'][0], model.default_qpos, atol=1e-9)
+    paths = write_outputs(result, str(tmp_path), figures=False)
+    summary = json.load(open(paths[0]))
+    for key in ('status', 'iterations', 'solve_time_s', 'compile_time_s', 'phase_ms', 'delta',
+                'J_px', 'J_ep', 'cost', 'final_time_s', 'verification'):
+        assert key in summary, key
+    assert summary['status'] == 'max_iterations' and summary['iterations'] == 3
+    assert set(summary['verification']) >= {'passed', 'max_penetration', 'max_shooting_defect'}
+    npz = np.load(paths[1])
+    assert list(npz['joint_names']) == list(model.joint_names)
+    assert json.loads(str(npz['terrain']))['kind'] == 'flat'
