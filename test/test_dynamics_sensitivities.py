@@ -1,0 +1,107 @@
+"""Interval sensitivities (AD through RK4 with FOH controls) against finite differences."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+
+from ciscvx_core import dynamics as D
+from ciscvx_core.dynamics import check
+from ciscvx_core.robots import load_robot
+
+SUBSTEPS = 10
+SINE = D.Terrain('sinusoid', amplitude=0.05, wavelength=1.5)
+
+
+def _interval_data(model, seed):
+    rng = np.random.default_rng(seed)
+    qpos, qvel, ctrl = check.sample_states(model, rng, 2)
+    q, v = D.from_mujoco(model, qpos[0], qvel[0])
+    x0 = jnp.concatenate([q, v])
+    us = []
+    for k in range(2):
+        phi = np.column_stack([rng.uniform(-30, 30, model.n_contacts),
+                               rng.uniform(20, 120, model.n_contacts)])
+        us.append(D.join_control(model, model.actuator_gear * ctrl[k], phi,
+                                 rng.uniform(0.0, 1.0, model.n_contacts)))
+    return x0, us[0], us[1], 0.08
+
+
+@pytest.mark.parametrize('name', ['monopod', 'biped'])
+def test_interval_sensitivities_match_central_differences(name):
+    model = load_robot(name)
+    rhs = D.make_rhs(model, SINE)
+    x0, u0, u1, s = _interval_data(model, 7)
+    nx, nu = model.nx, model.nu
+    x1, A, B0, B1, S = jax.jit(lambda *a: D.interval_sensitivities(rhs, *a, SUBSTEPS))(
+        x0, u0, u1, s)
+    z0 = jnp.concatenate([x0, u0, u1, jnp.array([s])])
+
+    def flow(z):
+        return D.rk4_foh(rhs, z[:nx], z[nx:nx + nu], z[nx + nu:nx + 2 * nu], z[-1], SUBSTEPS)
+
+    eps = 1e-6 * jnp.maximum(1.0, jnp.abs(z0))
+    E = jnp.diag(eps)
+    fd = jax.jit(jax.vmap(lambda e: (flow(z0 + e) - flow(z0 - e))))(E).T / (2 * eps)
+    ad = jnp.concatenate([A, B0, B1, S[:, None]], axis=1)
+    np.testing.assert_allclose(x1, flow(z0), rtol=0, atol=1e-13)
+    rel = float(jnp.linalg.norm(ad - fd) / jnp.linalg.norm(ad))
+    print("relative error AD vs central FD: %.2e" % rel)
+    assert rel < 1e-7, rel
+    # the contact forces matter here (B is not blind to phi)
+    assert float(jnp.abs(B1[:, model.n_act:model.n_act + 2 * model.n_contacts]).max()) > 1e-4
+
+
+def test_integrator_exact_cases():
+    # dx/dtau = s u(tau) with FOH u: RK4 integrates the linear-in-tau input exactly
+    x1 = D.rk4_foh(lambda x, u: u, jnp.array([1.0]), jnp.array([2.0]), jnp.array([4.0]), 0.5, 3)
+    assert float(x1[0]) == pytest.approx(1.0 + 0.5 * 3.0, abs=1e-14)
+    # linear decay: RK4 error O(h^4)
+    x1 = D.rk4_foh(lambda x, u: -x, jnp.array([1.0]), jnp.zeros(1), jnp.zeros(1), 1.0, 20)
+    assert float(x1[0]) == pytest.approx(np.exp(-1.0), abs=1e-7)
+    traj = D.rk4_foh_trajectory(lambda x, u: -x, jnp.array([1.0]), jnp.zeros(1), jnp.zeros(1),
+                                1.0, 20)
+    assert traj.shape == (21, 1)
+    assert float(traj[0, 0]) == 1.0 and float(traj[-1, 0]) == pytest.approx(float(x1[0]))
+
+
+def test_check_grads_dynamics():
+    model = load_robot('monopod')
+    x0, u0, _, _ = _interval_data(model, 8)
+    f = jax.jit(lambda x, u: D.state_derivative(model, SINE, x, u))
+    check_grads(f, (x0, u0), order=1, modes=('fwd', 'rev'))
+    q = x0[:model.nq]
+    Phi = jnp.array([[3.0, 10.0]])
+    check_grads(jax.jit(lambda qq, vv: D.impact_map(model, SINE, qq, vv, Phi)),
+                (q, x0[model.nq:]), order=1, modes=('fwd', 'rev'))
+
+
+@pytest.mark.parametrize('name', ['half_cheetah'])
+def test_schur_jvp_matches_plain_reference(name):
+    """The custom JVP of the acceleration (reusing the Schur factor) against AD through the
+    plain dense solve: values, first and second derivatives."""
+    model = load_robot(name)
+    x0, u0, _, _ = _interval_data(model, 9)
+
+    def f(method):
+        return lambda x, u: D.state_derivative(model, SINE, x, u, method=method)
+    fast, plain = f('schur'), f('plain')
+    d = jnp.asarray(np.random.default_rng(10).standard_normal(model.nx))
+
+    def hvp(g):
+        return jax.jvp(lambda x: jax.jvp(lambda y: g(y, u0), (x,), (d,))[1], (x0,), (d,))[1]
+
+    @jax.jit
+    def compute():
+        out = {}
+        for k, g in (('fast', fast), ('plain', plain)):
+            out[k] = (g(x0, u0),) + tuple(jax.jacfwd(g, argnums=(0, 1))(x0, u0)) + (hvp(g),)
+        out['rev'] = jax.jacrev(fast)(x0, u0)
+        return out
+
+    r = compute()
+    for a, b, what in zip(r['fast'], r['plain'], ('value', 'd/dx', 'd/du', 'second order')):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9 * float(jnp.abs(b).max()),
+                                   err_msg=what)
+    np.testing.assert_allclose(r['rev'], r['plain'][1], rtol=1e-10,
+                               atol=1e-9 * float(jnp.abs(r['plain'][1]).max()))
