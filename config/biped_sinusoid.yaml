@@ -4,7 +4,7 @@ name: biped_sinusoid
 robot: biped
 terrain: {type: sinusoid, amplitude: 0.05, wavelength: 1.0}
 initial:
-  qpos: [0.0, -0.274, 0.0, -0.2, 0.2, -0.2, 0.2]
+  qpos: [0.0, -0.24733772353316844, 0.0, -0.2, 0.2, -0.2, 0.2]   # feet on the sinusoid
   qvel: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 goal:
   qpos: [1.0, null, 0.0, null, null, null, null]   # forward 1 m, torso upright

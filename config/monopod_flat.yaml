@@ -4,7 +4,7 @@ name: monopod_flat
 robot: monopod
 terrain: {type: flat}
 initial:
-  qpos: [0.0, -0.0788, 0.15, -0.3]
+  qpos: [0.0, -0.07875855920988695, 0.15, -0.3]
   qvel: [0.0, 0.0, 0.0, 0.0]
 goal:
   qpos: [1.0, null, null, null]     # forward 1 m; height, pitch and knee free

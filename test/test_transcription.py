@@ -92,6 +92,7 @@ def test_verification_catches_penetration(small):
     (dict(initial={'qpos': [0.0, 0.0, 0.0]}), 'invalid_state'),
     (dict(initial={'qpos': [0.0, float('nan'), 0.1, -0.3]}), 'invalid_state'),
     (dict(goal={'qpos': [1.0, None, None, 3.0]}), 'goal_outside_limits'),
+    (dict(initial={'qpos': [0.0, -0.09, 0.15, -0.3]}), 'invalid_state'),   # 11 mm underground
     (dict(horizon={'min': 2.0, 'max': 1.0}), 'invalid_horizon'),
     (dict(horizon={'min': 0.0, 'max': 1.0}), 'invalid_horizon'),
     (dict(solver={'nodes': 1}), 'invalid_solver_override'),

@@ -209,6 +209,7 @@ class CitoProblem:
                                      b['Gam'], float(delta))
         out = jax.device_get(out)
         out.update(self._const)
+        self._fix_initial_nonpenetration(out)
         finite = all(bool(np.all(np.isfinite(v))) for v in out.values())
         data = {}
         for key, arr in out.items():
@@ -222,6 +223,22 @@ class CitoProblem:
         ms = 1e3 * (time.perf_counter() - t0)
         return Linearization(data=data, objective=self.objective,
                              timings={'linearize_ms': ms}, finite=finite)
+
+    def _fix_initial_nonpenetration(self, out):
+        """The row −sd(q₁⁻) ≤ 0 of Θ at node 1 depends only on the given initial state (x₁⁻ is
+        fixed by ``initial``), so it is data, not a constraint on the decisions: a start a few
+        µm below the surface (rounded task files) would otherwise add a constant to J_ep that no
+        iterate can remove, and Algorithm 1 would compare noise around that constant. The row is
+        clamped to ``min(value, 0)`` with a zero Jacobian; the start's penetration is the task's
+        (``make_task``/verification report it)."""
+        rows = slice(4, None, 5)                      # row 5 of each contact: −sd ≤ 0
+        val = np.array(out['theta/value'])
+        val[0, rows] = np.minimum(val[0, rows], 0.0)
+        out['theta/value'] = val
+        for key in ('theta/0', 'theta/1', 'theta/2', 'theta/3'):
+            jac = np.array(out[key])
+            jac[0, rows] = 0.0
+            out[key] = jac
 
     def warmup(self):
         """Compile (or load from the persistent cache) the linearization; returns seconds."""

@@ -64,6 +64,24 @@ def _none_to_nan(values):
     return [np.nan if v is None else v for v in values]
 
 
+MAX_START_PENETRATION = 1e-3   # m; a start deeper in the terrain than this is rejected
+
+
+def _check_start_above_terrain(model, terrain, qpos, qvel):
+    """Reject an initial state whose contact points are more than 1 mm below the terrain (the
+    problem would be infeasible from its first node)."""
+    from .. import dynamics as dyn
+    q, v = dyn.from_mujoco(model, qpos, qvel)
+    sd = np.asarray(dyn.contact_kinematics(model, terrain, q, v).sd)
+    worst = int(np.argmin(sd))
+    if sd[worst] < -MAX_START_PENETRATION:
+        raise TaskError('invalid_state',
+                        f'the initial state puts contact {model.contact_names[worst]} '
+                        f'{-1e3 * sd[worst]:.1f} mm below the terrain (at most '
+                        f'{1e3 * MAX_START_PENETRATION:.0f} mm allowed); raise rootz by '
+                        f'{-sd[worst]:.6f}')
+
+
 def make_task(model, *, terrain, initial_qpos, initial_qvel=None, goal_qpos=None,
               goal_qvel=None, t_min=None, t_max=None, solver=None, name=''):
     """Build and validate a :class:`Task` for ``model`` (a ``RobotModel``).
@@ -92,6 +110,7 @@ def make_task(model, *, terrain, initial_qpos, initial_qvel=None, goal_qpos=None
                 raise TaskError('goal_outside_limits',
                                 f'{what} position of joint {model.joint_names_hinge[j]} is '
                                 f'{q[adr]:.4g}, outside its range [{lo:.4g}, {hi:.4g}]')
+    _check_start_above_terrain(model, terrain, q0, v0)
     try:
         t_min, t_max = float(t_min), float(t_max)
     except (TypeError, ValueError):
