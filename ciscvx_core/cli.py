@@ -75,3 +75,6 @@ def build_parser():
 def main(argv=None):
     args = build_parser().parse_args(argv)
     return COMMANDS[args.command][2](args)
+
+
+from . import bench  # noqa: E402,F401  (registers the 'bench' command)
