@@ -16,7 +16,7 @@ SOURCES := $(shell find ciscvx_core ciscvx_ros config -type f \( -name '*.py' -o
              -o -name '*.yaml' \) 2>/dev/null) setup.py setup.cfg package.xml resource/ciscvx_ros
 IFACES := $(shell find msg_defs -type f 2>/dev/null)
 
-.PHONY: setup test lint demo clean
+.PHONY: setup test lint demo clean bench
 
 setup: $(VENV)/.stamp-install
 
@@ -53,8 +53,32 @@ $(VENV)/.stamp-install: $(VENV)/.stamp-interfaces $(SOURCES)
 test: setup
 	$(PY) -m pytest test
 
+# The README's first command: planner + tracker + a client in one process, one goal (the monopod
+# on flat ground), progress per SCP iteration, a table at the end; outputs under out/demo/.
+DEMO_ARGS ?=
+demo: setup
+	$(PY) -m ciscvx_ros.demo $(DEMO_ARGS)
+
+# Benchmarks (not CI; many minutes): ours vs the CVXPY/OpenSCvx-style baseline, see benchmarks/.
+BENCH_ROBOTS ?= monopod biped half_cheetah
+BENCH_ARGS ?= --iterations 20 --nodes-list 10,15,30,60
+bench: setup
+	@mkdir -p out/bench
+	set -eo pipefail; for r in $(BENCH_ROBOTS); do \
+	  $(PY) -m ciscvx_core bench --robot $$r $(BENCH_ARGS) --json out/bench/$$r.json \
+	    | tee out/bench/$$r.txt; \
+	done
+
 lint: setup
 	$(PY) -m flake8 ciscvx_core ciscvx_ros test setup.py
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info
+
+# HalfCheetah study (issue 6, paper Sec. VI-C): CI-SCvx solve, its predictive-sampling tracking
+# and the predictive-sampling baseline (with its sweep), scored by Gymnasium's HalfCheetah-v5;
+# a few minutes on 2 cores. Outputs under out/cheetah/ (cheetah.json, cheetah.html, frames).
+CHEETAH_ARGS ?=
+.PHONY: cheetah
+cheetah: setup
+	$(PY) -m ciscvx_core.experiments.half_cheetah --out out/cheetah $(CHEETAH_ARGS)

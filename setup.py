@@ -18,7 +18,11 @@ def data_tree(dest_root, src_root, pattern):
 
 
 # Executables appear here as the nodes land (ament layout: lib/ciscvx_ros/<name>).
-CONSOLE_SCRIPTS = []
+CONSOLE_SCRIPTS = [
+    'planner = ciscvx_ros.planner:main',
+    'tracker = ciscvx_ros.tracker:main',
+    'demo = ciscvx_ros.demo:console',
+]
 
 setup(
     name=PACKAGE,
