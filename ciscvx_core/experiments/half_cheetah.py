@@ -1,0 +1,412 @@
+"""HalfCheetah study (paper Sec. VI-C, Fig. 4): a CI-SCvx plan tracked by predictive sampling vs
+a standalone predictive-sampling baseline, both scored by Gymnasium's ``HalfCheetah-v5``.
+
+::
+
+    python -m ciscvx_core.experiments.half_cheetah --out DIR [--plan solution.npz] [--quick]
+
+1. CI-SCvx: ``pipeline.solve`` on ``config/half_cheetah_flat.yaml`` (or ``--plan`` a
+   ``solution.npz`` of an earlier ``ciscvx_core solve``, its ``summary.json`` beside it);
+2. tracking: :class:`~.predictive_sampling.PlanTracker` (LQR-style objective on the plan) in
+   closed loop on the real env, one replanning per env step;
+3. baseline: predictive sampling with the standalone reward
+   (:class:`~.cheetah_env.BaselineObjective`), same horizon, same env seeds;
+4. a sweep of the baseline's noise scale and control-cost weight (distance–torque trade-off) and
+   the CI-SCvx result placed on it;
+5. ``DIR/cheetah.json`` (contract: ``{"ci_scvx_tracked": {...}, "ps_baseline": {...}}``),
+   ``DIR/rollouts.npz``, ``DIR/cheetah.html`` (Plotly) and ``DIR/cheetah_frames.png``
+   (MUJOCO_GL=egl).
+
+A plan that did not converge is never reported as the CI-SCvx result: ``ci_scvx_tracked`` then
+carries its status, null metrics, and the tracking of the best iterate under
+``unconverged_best_iterate``, labelled as such.
+"""
+import os
+
+os.environ.setdefault('MUJOCO_GL', 'egl')    # headless rendering; must precede importing mujoco
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from . import cheetah_env as ce  # noqa: E402
+from .predictive_sampling import (PlanReference, PlanTracker,  # noqa: E402
+                                  PredictiveSampler, SamplerConfig)
+
+DURATION_S = 3.2
+FRAME_SKIP = 5                                   # HalfCheetah-v5
+TASK_FILE = 'half_cheetah_flat.yaml'
+# Predictive-sampling parameters (documented in the README): 64 samples, 0.5 s horizon (10 env
+# steps), 6 cubic knots, knot noise 0.5 of the half control range for the baseline; the tracker
+# stays near the plan (noise 0.1, 0.3 s, 4 knots).
+BASELINE_SAMPLER = dict(n_samples=64, horizon_s=0.5, n_knots=6, spline='cubic', noise=0.5)
+TRACKING_SAMPLER = dict(n_samples=64, horizon_s=0.3, n_knots=4, spline='cubic', noise=0.1)
+SWEEP_NOISE = (0.1, 0.25, 0.5, 0.75, 1.0)
+SWEEP_CTRL = (0.1, 0.2, 0.3, 0.4, 0.6, 0.8)
+METRIC_KEYS = ('env_reward', 'torque_cost', 'distance_m', 'max_abs_pitch', 'min_height', 'falls')
+NOT_CONVERGED_LABEL = ('NOT CONVERGED: tracking of the best SCP iterate of an unconverged '
+                       'CI-SCvx solve; not a CI-SCvx result')
+
+
+def default_task():
+    """``config/half_cheetah_flat.yaml`` of the working tree, else of the installed package."""
+    repo = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__)))), 'config', TASK_FILE)
+    if os.path.exists(repo):
+        return repo
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return os.path.join(get_package_share_directory('ciscvx_ros'), 'config', TASK_FILE)
+    except Exception:                 # no ament index: report the working-tree path
+        return repo
+
+
+def log(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------------------------------------
+# Closed-loop runs
+# ------------------------------------------------------------------------------------------------
+def _closed_loop(controller_fn, seed, duration_s):
+    times = []
+
+    def ctrl(state, data):
+        t0 = time.perf_counter()
+        a = controller_fn(state, data)
+        times.append(time.perf_counter() - t0)
+        return a
+
+    t0 = time.perf_counter()
+    actions, rewards = ce.run_closed_loop(ctrl, seed, duration_s)
+    wall = time.perf_counter() - t0
+    metrics, trace = ce.evaluate_actions(actions, seed)
+    metrics['replay_reward_diff'] = abs(metrics['env_reward'] - float(np.sum(rewards)))
+    metrics['timing'] = dict(wall_s=wall, plan_ms_mean=1e3 * float(np.mean(times)),
+                             plan_ms_max=1e3 * float(np.max(times)))
+    return metrics, trace
+
+
+def run_baseline(model, seed, weights=ce.BaselineWeights(), sampler=None,
+                 duration_s=DURATION_S, nthread=1):
+    """The standalone predictive-sampling baseline from ``env.reset(seed)`` (the perturbation
+    seed is the env seed). Returns ``(metrics, trace)``."""
+    cfg = SamplerConfig(frame_skip=FRAME_SKIP, seed=seed, nthread=nthread,
+                        **(sampler or BASELINE_SAMPLER))
+    with PredictiveSampler(model, ce.BaselineObjective(model, weights), cfg) as ps:
+        metrics, trace = _closed_loop(
+            lambda s, d: ps.plan(s, warmstart=d.qacc_warmstart).action, seed, duration_s)
+    metrics.update(sampler=cfg.as_dict(), reward_weights=weights.as_dict())
+    return metrics, trace
+
+
+def run_tracking(model, plan, seed, sampler=None, weights=None, duration_s=DURATION_S,
+                 nthread=1):
+    """Predictive-sampling tracking of ``plan`` (arrays ``t, qpos, qvel, ctrl, tau``) from
+    ``env.reset(seed)``. Returns ``(metrics, trace)``; metrics include the RMS state error to
+    the plan at the env steps."""
+    cfg = SamplerConfig(frame_skip=FRAME_SKIP, seed=seed, nthread=nthread,
+                        **(sampler or TRACKING_SAMPLER))
+    ref = PlanReference.from_arrays(plan)
+    tracker = PlanTracker(model, ref, cfg, weights=weights)
+    try:
+        metrics, trace = _closed_loop(lambda s, d: tracker.control(s, d.qacc_warmstart),
+                                      seed, duration_s)
+    finally:
+        tracker.close()
+    err = trace['qpos'] - ref.at(trace['t'])['qpos']
+    metrics['tracking'] = dict(
+        rms_qpos=[float(v) for v in np.sqrt(np.mean(err ** 2, axis=0))],
+        rms_root_x_m=float(np.sqrt(np.mean(err[:, 0] ** 2))),
+        final_root_x_error_m=float(err[-1, 0]),
+        plan_distance_m=float(ref.at([duration_s])['qpos'][0, 0] - ref.at([0.0])['qpos'][0, 0]))
+    w = tracker.objective.weights
+    metrics.update(sampler=cfg.as_dict(), tracking_weights=dict(
+        qpos=list(w.qpos), qvel=list(w.qvel), torque=list(w.torque), terminal=w.terminal))
+    return metrics, trace
+
+
+# ------------------------------------------------------------------------------------------------
+# CI-SCvx plan
+# ------------------------------------------------------------------------------------------------
+def solve_plan(task_path, max_iterations=None, time_limit_s=None):
+    """Solve the task with CI-SCvx. Returns ``(info, arrays)``: ``info`` the solve summary
+    (status, valid, …), ``arrays`` the ``solution.npz`` arrays of the returned (best) iterate."""
+    from .. import pipeline
+    from ..io.outputs import solution_arrays
+    from ..io.tasks import load_task_file
+    task, settings, model = load_task_file(task_path, pipeline.robot_model)
+    overrides = {}
+    if max_iterations:
+        overrides['max_iterations'] = int(max_iterations)
+    if time_limit_s:
+        overrides['time_limit_s'] = float(time_limit_s)
+    settings = settings.replace(**overrides) if overrides else settings
+
+    def progress(rec):
+        if rec.iteration % 25 == 0:
+            log(f'  CI-SCvx iteration {rec.iteration}: delta={rec.delta:.3g} '
+                f'J_px={rec.J_px:.3g} J_ep={rec.J_ep:.3g} cost={rec.cost:.4g}')
+
+    res = pipeline.solve(task, settings, model=model, callback=progress)
+    info = dict(status=res.status, valid=bool(res.valid), message=res.message,
+                iterations=res.iterations, solve_time_s=res.solve_time_s,
+                compile_time_s=res.compile_time_s, delta=res.delta, J_px=res.J_px,
+                J_ep=res.J_ep, cost=res.cost, plan_torque_cost=res.torque_cost,
+                final_time_s=res.final_time_s, verification=res.verification.as_dict(),
+                task=os.path.abspath(task_path), settings_overrides=overrides)
+    return info, solution_arrays(res)
+
+
+def load_plan(npz_path):
+    """A plan from ``solution.npz`` (+ ``summary.json`` beside it for its status)."""
+    arrays = dict(np.load(npz_path))
+    summary = os.path.join(os.path.dirname(os.path.abspath(npz_path)), 'summary.json')
+    info = dict(status='unknown', valid=False, plan=os.path.abspath(npz_path),
+                message='no summary.json beside the plan: its status is unknown')
+    if os.path.exists(summary):
+        with open(summary) as f:
+            s = json.load(f)
+        info.update(status=s.get('status', 'unknown'), valid=bool(s.get('valid', False)),
+                    message=s.get('message', ''), iterations=s.get('iterations'),
+                    plan_torque_cost=s.get('torque_cost'), final_time_s=s.get('final_time_s'))
+    return info, arrays
+
+
+# ------------------------------------------------------------------------------------------------
+# Sweep and trade-off
+# ------------------------------------------------------------------------------------------------
+def summarize(runs):
+    """Mean, std (over seeds) of each metric; ``falls`` summed."""
+    out = {}
+    for k in METRIC_KEYS:
+        v = np.array([r[k] for r in runs], dtype=float)
+        if k == 'falls':
+            out['falls'] = int(v.sum())
+        else:
+            out[k] = float(v.mean())
+            out[k + '_std'] = float(v.std())
+    out['seeds'] = [r['seed'] for r in runs]
+    out['plan_ms_mean'] = float(np.mean([r['timing']['plan_ms_mean'] for r in runs]))
+    return out
+
+
+def at_distance(curve, distance):
+    """Baseline torque cost and env reward at ``distance`` by linear interpolation of the mean
+    curve in distance (points sorted by distance); ``None`` outside the curve's range."""
+    pts = sorted((c['distance_m'], c['torque_cost'], c['env_reward']) for c in curve)
+    d = np.array([p[0] for p in pts])
+    if distance is None or not (d[0] <= distance <= d[-1]):
+        return dict(distance_m=distance, inside_curve=False, baseline_torque_cost=None,
+                    baseline_env_reward=None, curve_distance_range=[float(d[0]), float(d[-1])])
+    torque = float(np.interp(distance, d, [p[1] for p in pts]))
+    reward = float(np.interp(distance, d, [p[2] for p in pts]))
+    return dict(distance_m=distance, inside_curve=True, baseline_torque_cost=torque,
+                baseline_env_reward=reward, curve_distance_range=[float(d[0]), float(d[-1])])
+
+
+def place_on_curve(result, curve):
+    """Where a tracked result lies against a baseline curve: the baseline's torque and env
+    reward at the same distance, and the relative improvements (positive = CI-SCvx better)."""
+    at = at_distance(curve, result['distance_m'])
+    if at['inside_curve']:
+        at['torque_improvement'] = 1.0 - result['torque_cost'] / at['baseline_torque_cost']
+        base_r = at['baseline_env_reward']
+        at['env_reward_improvement'] = (result['env_reward'] - base_r) / abs(base_r)
+    at.update(torque_cost=result['torque_cost'], env_reward=result['env_reward'])
+    return at
+
+
+def _improvement(ours, base):
+    """Relative improvements of ``ours`` over ``base`` (positive = ours better): env reward
+    (higher is better) and torque cost (lower is better)."""
+    return dict(env_reward_improvement=(ours['env_reward'] - base['env_reward'])
+                / abs(base['env_reward']),
+                torque_improvement=1.0 - ours['torque_cost'] / base['torque_cost'])
+
+
+# ------------------------------------------------------------------------------------------------
+# Command
+# ------------------------------------------------------------------------------------------------
+def _floats(s):
+    return tuple(float(x) for x in s.split(',') if x.strip()) if s else ()
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog='python -m ciscvx_core.experiments.half_cheetah',
+                                description=__doc__.split('\n\n')[0])
+    p.add_argument('--out', required=True, help='output directory')
+    p.add_argument('--task', default=None, help='CI-SCvx task file (default: '
+                   'config/half_cheetah_flat.yaml)')
+    p.add_argument('--plan', help='track this solution.npz instead of solving')
+    p.add_argument('--no-solve', action='store_true', help='baseline only (no CI-SCvx)')
+    p.add_argument('--solve-iterations', type=int, default=150,
+                   help='SCP iteration limit of the solve (default 150, ~0.4 s each on 2 '
+                   'cores; the task file keeps the paper default 1000)')
+    p.add_argument('--solve-time-limit', type=float, default=0.0, help='s, 0 = none')
+    p.add_argument('--seeds', default='0,1,2', help='env.reset seeds; the first is the '
+                   'headline run')
+    p.add_argument('--sweep-noise', default=','.join(map(str, SWEEP_NOISE)),
+                   help='baseline knot-noise scales to sweep ("" = none)')
+    p.add_argument('--sweep-ctrl', default=','.join(map(str, SWEEP_CTRL)),
+                   help='baseline control-cost weights to sweep ("" = none)')
+    p.add_argument('--samples', type=int, default=BASELINE_SAMPLER['n_samples'])
+    p.add_argument('--duration', type=float, default=DURATION_S)
+    p.add_argument('--nthread', type=int, default=1, help='mujoco.rollout threads')
+    p.add_argument('--quick', action='store_true',
+                   help='one seed, 3 noise values, no ctrl sweep, 50 SCP iterations')
+    p.add_argument('--no-figures', action='store_true')
+    a = p.parse_args(argv)
+    a.task = a.task or default_task()
+    if a.quick:
+        a.seeds, a.sweep_noise, a.sweep_ctrl = '0', '0.25,0.5,1.0', ''
+        a.solve_iterations = min(a.solve_iterations, 50)
+    return a
+
+
+def _strip(metrics):
+    return {k: v for k, v in metrics.items() if k != 'actions'}
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    os.makedirs(args.out, exist_ok=True)
+    seeds = [int(s) for s in args.seeds.split(',') if s.strip()]
+    model = ce.planning_model()
+    base_sampler = dict(BASELINE_SAMPLER, n_samples=args.samples)
+    track_sampler = dict(TRACKING_SAMPLER, n_samples=args.samples)
+    t_start = time.perf_counter()
+    traces = {}
+
+    # 1. CI-SCvx plan -------------------------------------------------------------------------
+    plan_info, plan = None, None
+    if args.plan:
+        plan_info, plan = load_plan(args.plan)
+        log(f'plan {args.plan}: status {plan_info["status"]}')
+    elif not args.no_solve:
+        log(f'CI-SCvx solve of {args.task} (at most {args.solve_iterations} iterations) ...')
+        plan_info, plan = solve_plan(args.task, args.solve_iterations, args.solve_time_limit)
+        np.savez(os.path.join(args.out, 'ci_scvx_solution.npz'), **plan)
+        log(f'  status {plan_info["status"]}: {plan_info["message"]}')
+
+    # 2. baseline sweep (the headline baseline is the default setting, first seed) -----------
+    sweeps = {}
+    default_w = ce.BaselineWeights()
+    runs_cache = {}
+
+    def baseline(noise, ctrl_w, seed):
+        key = (float(noise), float(ctrl_w), int(seed))
+        if key not in runs_cache:
+            w = ce.BaselineWeights(ctrl=ctrl_w)
+            m, tr = run_baseline(model, seed, w, dict(base_sampler, noise=noise),
+                                 args.duration, args.nthread)
+            runs_cache[key] = (m, tr)
+            log(f'  baseline noise={noise:g} ctrl={ctrl_w:g} seed={seed}: '
+                f'reward {m["env_reward"]:.1f}, distance {m["distance_m"]:.2f} m, '
+                f'torque {m["torque_cost"]:.0f}, falls {m["falls"]} '
+                f'({m["timing"]["wall_s"]:.1f} s)')
+        return runs_cache[key]
+
+    log('predictive-sampling baseline ...')
+    head_noise, head_ctrl = base_sampler['noise'], default_w.ctrl
+    for name, values in (('noise', _floats(args.sweep_noise)), ('ctrl', _floats(args.sweep_ctrl))):
+        if not values:
+            continue
+        rows = []
+        for v in values:
+            noise, ctrl_w = (v, head_ctrl) if name == 'noise' else (head_noise, v)
+            runs = [baseline(noise, ctrl_w, s)[0] for s in seeds]
+            rows.append(dict(setting=name, value=v, noise=noise, ctrl_weight=ctrl_w,
+                             **summarize(runs),
+                             per_seed=[{k: r[k] for k in METRIC_KEYS + ('seed',)}
+                                       for r in runs]))
+        sweeps[name] = rows
+    head_runs = [baseline(head_noise, head_ctrl, s) for s in seeds]
+    ps_baseline, traces['ps_baseline'] = head_runs[0]
+    ps_baseline = dict(ps_baseline)
+    ps_baseline.update(env=dict(id=ce.ENV_ID, dt=ps_baseline['dt'], duration_s=args.duration),
+                       all_seeds=summarize([r[0] for r in head_runs]), sweep=sweeps)
+
+    # 3. tracking ----------------------------------------------------------------------------
+    tracked = dict(status='not_run', valid=False, converged=False,
+                   message='no CI-SCvx solve was run (--no-solve)', seed=seeds[0])
+    tracked.update({k: None for k in METRIC_KEYS}, actions=None)
+    if plan is not None:
+        log('predictive-sampling tracking of the CI-SCvx plan ...')
+        runs = [run_tracking(model, plan, s, track_sampler, None, args.duration, args.nthread)
+                for s in seeds]
+        for (m, _), s in zip(runs, seeds):
+            log(f'  tracked seed={s}: reward {m["env_reward"]:.1f}, distance '
+                f'{m["distance_m"]:.2f} m, torque {m["torque_cost"]:.0f}, falls {m["falls"]}, '
+                f'rms x error {m["tracking"]["rms_root_x_m"]:.2f} m')
+        head, traces['ci_scvx_tracked'] = runs[0]
+        mean = summarize([r[0] for r in runs])
+        # on the curves of seed means: the tracked mean over the same seeds
+        curve_placement = {name: place_on_curve(mean, rows) for name, rows in sweeps.items()}
+        against_headline = dict(
+            first_seed=_improvement(head, ps_baseline),
+            mean_over_seeds=_improvement(mean, ps_baseline['all_seeds']))
+        body = dict(head, all_seeds=mean, on_baseline_curve=curve_placement,
+                    vs_ps_baseline=against_headline)
+        tracked = dict(status=plan_info['status'], valid=plan_info['valid'],
+                       converged=plan_info['valid'], message=plan_info['message'],
+                       solve=plan_info, seed=seeds[0])
+        if plan_info['valid']:
+            tracked.update(body)
+        else:
+            tracked.update({k: None for k in METRIC_KEYS}, actions=None,
+                           note='CI-SCvx did not converge (status above): there is no CI-SCvx '
+                           'result to report. The best iterate was tracked anyway, below, '
+                           'labelled as not converged.',
+                           unconverged_best_iterate=dict(label=NOT_CONVERGED_LABEL, **body))
+        tracked['env'] = dict(id=ce.ENV_ID, dt=head['dt'], duration_s=args.duration)
+
+    out = {'ci_scvx_tracked': tracked, 'ps_baseline': ps_baseline}
+    path = os.path.join(args.out, 'cheetah.json')
+    with open(path, 'w') as f:
+        json.dump(out, f, indent=1)
+    np.savez(os.path.join(args.out, 'rollouts.npz'),
+             **{f'{name}_{k}': v for name, tr in traces.items() for k, v in tr.items()})
+    if not args.no_figures:
+        from .cheetah_figure import write_figures
+        try:
+            written = write_figures(args.out, out, traces, plan)
+            log('figures: ' + ', '.join(written))
+        except Exception as exc:       # rendering is optional (no EGL); the JSON is the result
+            log(f'figures skipped: {type(exc).__name__}: {exc}')
+    print(format_table(out))
+    log(f'wrote {path} ({time.perf_counter() - t_start:.0f} s)')
+    return out
+
+
+def format_table(out):
+    """A plain-text summary of cheetah.json."""
+    b, t = out['ps_baseline'], out['ci_scvx_tracked']
+    lines = ['| run | setting | seeds | env reward | distance m | torque cost N²m²s | falls |',
+             '|---|---|---|---|---|---|---|']
+    for name, rows in b.get('sweep', {}).items():
+        for r in rows:
+            lines.append(f'| baseline | {name}={r["value"]:g} | {",".join(map(str, r["seeds"]))} '
+                         f'| {r["env_reward"]:.1f} ± {r["env_reward_std"]:.1f} '
+                         f'| {r["distance_m"]:.2f} ± {r["distance_m_std"]:.2f} '
+                         f'| {r["torque_cost"]:.0f} ± {r["torque_cost_std"]:.0f} '
+                         f'| {r["falls"]} |')
+    body = t if t.get('converged') else t.get('unconverged_best_iterate')
+    label = 'CI-SCvx tracked' if t.get('converged') else \
+        f'best iterate tracked, NOT CONVERGED ({t["status"]})'
+    if body:
+        s = body['all_seeds']
+        lines.append(f'| {label} | - | {",".join(map(str, s["seeds"]))} '
+                     f'| {s["env_reward"]:.1f} ± {s["env_reward_std"]:.1f} '
+                     f'| {s["distance_m"]:.2f} ± {s["distance_m_std"]:.2f} '
+                     f'| {s["torque_cost"]:.0f} ± {s["torque_cost_std"]:.0f} | {s["falls"]} |')
+    else:
+        lines.append(f'| CI-SCvx tracked | - | - | {t["status"]}: {t["message"]} | | | |')
+    return '\n'.join(lines)
+
+
+if __name__ == '__main__':
+    main()
