@@ -28,6 +28,13 @@ class ScpSettings:
         eps_ep: tolerance on J_ep (sum of l1 slacks, row-scaled units); 1e-5.
         max_iterations: limit on subproblem solves.
         time_limit_s: wall-clock limit of the loop in seconds, 0 = none.
+        homotopy_floor_px, homotopy_floor_ep: numerical zero of J_px / J_ep in Algorithm 1's
+            comparisons ("has not decreased" is read on ``max(J, floor)``): values below the floor
+            compare equal, so interior-point noise (J_ep ~1e-10..1e-9) does not trigger the
+            bisection; 1e-2 eps_px and 1e-2 eps_ep. 0 gives the exact rule.
+        clamp_delta: the shrink gives ``max(alpha delta, delta_min)``, so delta never goes below
+            delta_min and the loop ends by line 2's J criteria (False: the exact rule, delta keeps
+            shrinking while J_px > eps_px).
     """
 
     w_px: float = 2000.0
@@ -38,8 +45,11 @@ class ScpSettings:
     alpha: float = 0.85
     eps_px: float = 1e-6
     eps_ep: float = 1e-5
-    max_iterations: int = 1000
+    max_iterations: int = 2000
     time_limit_s: float = 0.0
+    homotopy_floor_px: float = 1e-8
+    homotopy_floor_ep: float = 1e-7
+    clamp_delta: bool = True
 
     def __post_init__(self):
         self.validate()
@@ -77,6 +87,11 @@ class ScpSettings:
         if finite('time_limit_s') < 0:
             raise ValueError('ScpSettings.time_limit_s must be >= 0 (0 = none), got '
                              f'{self.time_limit_s}')
+        for name in ('homotopy_floor_px', 'homotopy_floor_ep'):
+            if finite(name) < 0:
+                raise ValueError(f'ScpSettings.{name} must be >= 0, got {getattr(self, name)}')
+        if self.clamp_delta not in (True, False, 0, 1):
+            raise ValueError(f'ScpSettings.clamp_delta must be a bool, got {self.clamp_delta!r}')
         return self
 
     def replace(self, **overrides) -> 'ScpSettings':
@@ -120,6 +135,9 @@ SOLVER_SETTINGS = {
                             'nominal interval length'),
     'dilation_max': Setting(float, 1.0, 1e3, 'upper bound of the dilation set S, times the '
                             'nominal interval length'),
+    'complementarity_average': Setting(int, 0, 1, '1: the integral cross-complementarity '
+                                       '(17c) compares interval averages (integrals in '
+                                       'normalized time), 0: integrals in time / T-bar'),
     'row_scale_complementarity': Setting(float, 1e-6, 1e6, 'row scale of the relaxed '
                                          'complementarity rows (17c, 17f) in the l1 penalty'),
     'w_torque': Setting(float, 0.0, 1e6, 'weight of the cumulative squared joint torques'),
@@ -135,6 +153,12 @@ SOLVER_SETTINGS = {
     'eps_ep': Setting(float, 0.0, 1e6, 'tolerance on the exact-penalty term J_ep'),
     'max_iterations': Setting(int, 1, 1000000, 'SCP iteration limit'),
     'time_limit_s': Setting(float, 0.0, 1e6, 'wall-clock limit of one solve, s (0 = none)'),
+    'homotopy_floor_px': Setting(float, 0.0, 1e6, 'numerical zero of J_px in the comparisons of '
+                                 'Algorithm 1 (values below compare equal)'),
+    'homotopy_floor_ep': Setting(float, 0.0, 1e6, 'numerical zero of J_ep in the comparisons of '
+                                 'Algorithm 1 (values below compare equal)'),
+    'clamp_delta': Setting(int, 0, 1, '1: delta never shrinks below delta_min (0: the exact '
+                           'rule of Algorithm 1)'),
     # convex subproblem (Clarabel)
     'clarabel_tol': Setting(float, 1e-14, 1e-2, 'Clarabel feasibility and gap tolerances'),
     'clarabel_max_iter': Setting(int, 5, 10000, 'Clarabel iteration limit'),
@@ -165,10 +189,11 @@ class SolverSettings:
     restitution: float = 0.0
     eps_path: float = 1e-4
     smooth: float = 5e-2
-    smooth_velocity: float = 0.2
-    ramp: float = 5e-2
+    smooth_velocity: float = 0.05
+    ramp: float = 1e-3
     dilation_min: float = 0.1
-    dilation_max: float = 10.0
+    dilation_max: float = 1.0
+    complementarity_average: int = 1
     row_scale_complementarity: float = 1.0
     w_torque: float = 1.0
     w_time: float = 0.0
@@ -182,6 +207,9 @@ class SolverSettings:
     eps_ep: float = ScpSettings.eps_ep
     max_iterations: int = ScpSettings.max_iterations
     time_limit_s: float = ScpSettings.time_limit_s
+    homotopy_floor_px: float = ScpSettings.homotopy_floor_px
+    homotopy_floor_ep: float = ScpSettings.homotopy_floor_ep
+    clamp_delta: int = int(ScpSettings.clamp_delta)
     clarabel_tol: float = 1e-8
     clarabel_max_iter: int = 200
     verify_substeps: int = 100
@@ -215,7 +243,9 @@ class SolverSettings:
 
     def scp(self) -> ScpSettings:
         """The SCP-loop part as :class:`ScpSettings`."""
-        return ScpSettings(**{name: getattr(self, name) for name in _SCP_FIELDS})
+        values = {name: getattr(self, name) for name in _SCP_FIELDS}
+        values['clamp_delta'] = bool(values['clamp_delta'])
+        return ScpSettings(**values)
 
     def as_dict(self):
         return dataclasses.asdict(self)

@@ -137,3 +137,56 @@ def test_settings_validation():
     with pytest.raises(ValueError, match='w_px'):
         ScpSettings(w_px=float('nan'))
     assert s.replace(max_iterations=5).max_iterations == 5
+
+
+# ------------------------------------------------------------------------------------------------
+# Numerical readings (settings): the numerical-zero floor and the clamp at delta_min
+# ------------------------------------------------------------------------------------------------
+def test_defaults_of_the_numerical_readings():
+    s = ScpSettings()
+    assert s.clamp_delta is True
+    assert s.homotopy_floor_ep == pytest.approx(1e-2 * s.eps_ep)
+    assert s.homotopy_floor_px == pytest.approx(1e-2 * s.eps_px)
+    with pytest.raises(ValueError, match='homotopy_floor_ep'):
+        s.replace(homotopy_floor_ep=-1.0)
+
+
+def test_floor_makes_noise_compare_equal():
+    # J_ep at interior-point noise, J_px decreasing: the exact rule bisects/holds on the noise
+    noise = [3e-10, 8e-10, 2e-10, 9e-10, 5e-10, 1e-9]
+    seq = [(1.0 / (i + 1), e) for i, e in enumerate(noise)]
+    exact = drive(seq)
+    assert HOLD in exact.rules[1:] or BISECT in exact.rules[1:]
+    floored = run_scripted(seq, 1.0, 1e-3, 1e-6, 1e-5, 10, ALPHA, floor_ep=1e-7)
+    assert floored.rules == (HOLD,) + (SHRINK,) * 5
+    # above the floor the comparison is the exact one
+    up = next_delta([0.0, 1.0, 0.5], [0.0, 1e-6, 1e-6], [1.0, 1.0, ALPHA], 0.4, 2e-6, 10, ALPHA,
+                    floor_ep=1e-7)
+    assert up.rule == BISECT   # 2e-6 > J_ep_M = J_ep_1 = 1e-6, both above the floor
+    up = next_delta([0.0, 1.0, 0.5], [0.0, 1e-6, 1e-6], [1.0, 1.0, ALPHA], 0.4, 2e-6, 10, ALPHA,
+                    floor_ep=1e-5)
+    assert up.rule == SHRINK  # both below the floor: equal
+    # the px floor works the same way
+    up = next_delta([0.0, 1e-9, 1e-9], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0], 5e-9, 0.0, 10, ALPHA,
+                    floor_px=1e-8)
+    assert up.rule == SHRINK
+    up = next_delta([0.0, 1e-9, 1e-9], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0], 5e-9, 0.0, 10, ALPHA)
+    assert up.rule == BISECT
+
+
+def test_clamp_keeps_delta_at_delta_min_and_ends_by_the_J_criteria():
+    # J_px stays above eps_px for 150 iterations, then drops: delta stops at delta_min exactly
+    seq = [(1e-5 * 0.99 ** i, 0.0) for i in range(150)] + [(1e-7, 0.0)] * 5
+    h = run_scripted(seq, 1.0, 1e-3, 1e-6, 1e-5, 10, ALPHA, clamp_delta=True)
+    assert min(h.delta) == 1e-3
+    k = h.delta.index(1e-3)
+    assert h.delta[k - 1] * ALPHA < 1e-3 < h.delta[k - 1]
+    assert all(d == 1e-3 for d in h.delta[k:])
+    assert h.J_px[-1] <= 1e-6 and h.j == 151      # ends at the first J_px <= eps_px
+    # without the clamp the same script drives delta far below delta_min
+    h = run_scripted(seq, 1.0, 1e-3, 1e-6, 1e-5, 10, ALPHA, clamp_delta=False)
+    assert min(h.delta) < 1e-5
+    # the bisection never needs the clamp: a geometric mean of two values >= delta_min
+    up = next_delta([0.0, 1.0, 0.5], [0.0, 0.0, 0.0], [1.0, 1e-3, 1e-3], 2.0, 0.0, 10, ALPHA,
+                    delta_min=1e-3)
+    assert up.rule == BISECT and up.delta == pytest.approx(1e-3)

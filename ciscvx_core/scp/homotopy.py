@@ -25,8 +25,23 @@ Reading of the indexing (reproduced exactly here):
 * 1 <= j <= N_stall + 1: M = 1, the reference is the first subproblem's (J_1, delta_1 = delta_0).
   At j = 1, M = j, so the bisection between delta_1 and delta_M = delta_1 returns delta_1.
 * j > N_stall + 1: M = j - N_stall, a sliding window N_stall iterations back.
-* Comparisons are strict; nothing is clamped: delta falls below delta_min only through the shrink
-  rule, and the loop ends when ``J_px_j <= eps_px and J_ep_j <= eps_ep and delta_j <= delta_min``.
+* Comparisons are strict. With the defaults of :func:`next_delta` (no floors, no clamp) this is
+  the pseudo-code exactly: delta falls below delta_min only through the shrink rule, and the loop
+  ends when ``J_px_j <= eps_px and J_ep_j <= eps_ep and delta_j <= delta_min``.
+
+Two numerical readings, both settings (``ScpSettings.homotopy_floor_px``,
+``homotopy_floor_ep``, ``clamp_delta``):
+
+* **Numerical-zero floor.** "J has not decreased" is read on values clipped from below at a floor:
+  ``max(J, floor)``. Once J_ep sits at the interior-point noise of the subproblem (1e-10..1e-9 in
+  row-scaled units, far below eps_ep), its strict comparisons are coin flips and the bisection
+  fires on noise; clipped at a floor (default 1e-2 eps_ep) two such values compare equal, so the
+  rule falls through to the shrink (neither term increased). Floors of 0 reproduce the exact rule.
+* **Clamp.** With ``clamp_delta`` the shrink gives ``max(alpha delta_j, delta_min)``, so delta
+  never goes below delta_min (the bisection, a geometric mean of two values >= delta_min, cannot
+  either); once at delta_min the loop ends by line 2's own criteria on J_px and J_ep. Without it,
+  delta keeps shrinking while J_px > eps_px, into a range where the fixed-delta SCP no longer
+  converges (measured on the monopod: below ~2e-4).
 """
 import math
 from dataclasses import dataclass
@@ -56,7 +71,8 @@ def should_continue(J_px_j: float, J_ep_j: float, delta_j: float, eps_px: float,
 
 
 def next_delta(J_px, J_ep, delta, J_px_new: float, J_ep_new: float, n_stall: int,
-               alpha: float) -> DeltaUpdate:
+               alpha: float, floor_px: float = 0.0, floor_ep: float = 0.0,
+               delta_min: float = None) -> DeltaUpdate:
     """Lines 4-11 at iteration ``j = len(delta) - 1``.
 
     Args:
@@ -64,6 +80,9 @@ def next_delta(J_px, J_ep, delta, J_px_new: float, J_ep_new: float, n_stall: int
         delta: sequence indexed 0..j (``delta[0] = delta0``).
         J_px_new, J_ep_new: J^px_{j+1}, J^ep_{j+1} of the subproblem just solved at delta[j].
         n_stall, alpha: N_stall and the shrink factor.
+        floor_px, floor_ep: numerical-zero floors; the comparisons use ``max(J, floor)``
+            (0: the exact rule).
+        delta_min: when given, the shrink is clamped: ``max(alpha delta_j, delta_min)``.
 
     Returns:
         :class:`DeltaUpdate` with delta_{j+1}.
@@ -71,8 +90,8 @@ def next_delta(J_px, J_ep, delta, J_px_new: float, J_ep_new: float, n_stall: int
     j = len(delta) - 1
     if len(J_px) != j + 1 or len(J_ep) != j + 1 or j < 0:
         raise ValueError('J_px, J_ep and delta must all hold indices 0..j')
-    px = list(J_px) + [J_px_new]            # index j+1 is the new value
-    ep = list(J_ep) + [J_ep_new]
+    px = [max(float(v), floor_px) for v in list(J_px) + [J_px_new]]   # index j+1: the new value
+    ep = [max(float(v), floor_ep) for v in list(J_ep) + [J_ep_new]]
     M = max(j - n_stall, 1)
     if px[j + 1] > px[M] or ep[j + 1] > ep[M]:
         if M > j:  # unreachable: M = j + 1 only at j = 0, where J_{j+1} > J_M is false
@@ -80,7 +99,10 @@ def next_delta(J_px, J_ep, delta, J_px_new: float, J_ep_new: float, n_stall: int
         return DeltaUpdate(math.exp(0.5 * math.log(delta[j] * delta[M])), BISECT, M, j)
     if px[j + 1] > px[j] or ep[j + 1] > ep[j]:
         return DeltaUpdate(delta[j], HOLD, M, j)
-    return DeltaUpdate(alpha * delta[j], SHRINK, M, j)
+    shrunk = alpha * delta[j]
+    if delta_min is not None:
+        shrunk = max(shrunk, delta_min)
+    return DeltaUpdate(shrunk, SHRINK, M, j)
 
 
 @dataclass(frozen=True)
@@ -111,23 +133,28 @@ class HomotopyHistory:
         return not should_continue(self.J_px[-1], self.J_ep[-1], self.delta[-1], eps_px,
                                    eps_ep, delta_min)
 
-    def advance(self, J_px_new: float, J_ep_new: float, n_stall: int,
-                alpha: float) -> tuple:
-        """Lines 4-12: (the history at j + 1, the :class:`DeltaUpdate`)."""
-        up = next_delta(self.J_px, self.J_ep, self.delta, J_px_new, J_ep_new, n_stall, alpha)
+    def advance(self, J_px_new: float, J_ep_new: float, n_stall: int, alpha: float,
+                floor_px: float = 0.0, floor_ep: float = 0.0, delta_min: float = None) -> tuple:
+        """Lines 4-12: (the history at j + 1, the :class:`DeltaUpdate`); ``floor_*`` and
+        ``delta_min`` (the clamp) as in :func:`next_delta`."""
+        up = next_delta(self.J_px, self.J_ep, self.delta, J_px_new, J_ep_new, n_stall, alpha,
+                        floor_px, floor_ep, delta_min)
         return (HomotopyHistory(self.J_px + (float(J_px_new),), self.J_ep + (float(J_ep_new),),
                                 self.delta + (up.delta,), self.rules + (up.rule,)), up)
 
 
 def run_scripted(J_sequence, delta0: float, delta_min: float, eps_px: float, eps_ep: float,
-                 n_stall: int, alpha: float) -> HomotopyHistory:
+                 n_stall: int, alpha: float, floor_px: float = 0.0, floor_ep: float = 0.0,
+                 clamp_delta: bool = False) -> HomotopyHistory:
     """Algorithm 1 driven by a scripted sequence of (J_px_{j+1}, J_ep_{j+1}) instead of solves.
 
     Stops when line 2 fails or the script runs out; returns the history (for tests/analysis).
+    The defaults are the exact rule (no floors, no clamp).
     """
     h = HomotopyHistory.start(delta0)
     for J_px_new, J_ep_new in J_sequence:
         if h.done(eps_px, eps_ep, delta_min):
             break
-        h, _ = h.advance(J_px_new, J_ep_new, n_stall, alpha)
+        h, _ = h.advance(J_px_new, J_ep_new, n_stall, alpha, floor_px, floor_ep,
+                         delta_min if clamp_delta else None)
     return h

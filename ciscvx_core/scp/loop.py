@@ -194,7 +194,9 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
         return _finish(state, ScpStatus.NUMERICAL_ERROR,
                        f'subproblem of iteration {j + 1} returned non-finite values',
                        phase_ms=phase)
-    homotopy, up = state.homotopy.advance(res.J_px, res.J_ep, s.n_stall, s.alpha)
+    homotopy, up = state.homotopy.advance(
+        res.J_px, res.J_ep, s.n_stall, s.alpha, s.homotopy_floor_px, s.homotopy_floor_ep,
+        s.delta_min if s.clamp_delta else None)
     rec = IterationRecord(j + 1, delta_j, res.J_px, res.J_ep, res.cost, status_str, ms, elapsed,
                           delta_next=up.delta, rule=up.rule, M=up.M, objective=res.objective,
                           sub_iterations=res.iterations, inaccurate=res.inaccurate,

@@ -33,14 +33,16 @@ def _bind(model, kind, sc, params):
     return terrain, replace(sc, t_nominal=params['t_nominal'])
 
 
-def linearize_all(model, kind, sc, substeps, params, Xm, Xp, U, S, Phi, Gam, delta):
+def linearize_all(model, kind, sc, substeps, cc_average, params, Xm, Xp, U, S, Phi, Gam,
+                  delta):
     """Values and Jacobians of every nonconvex constraint of (17) at one iterate.
 
     The math is written for one interval / one node (``augmented.py``, ``nodes.py``) and vmapped
     here, in one place; this is the single jit boundary of an SCP iteration ("linearize all
     intervals"). Shapes: ``Xm, Xp (N, nx̃)``, ``U (N−1, 2, nu)``, ``S (N−1,)``,
     ``Phi (N, nc, 2)``, ``Gam (N, nc)``; ``delta`` scalar. Returns ``{'<group>/value': (K, r),
-    '<group>/<term>': (K, r, w)}`` for the groups of ``problem.py``.
+    '<group>/<term>': (K, r, w)}`` for the groups of ``problem.py``. ``cc_average``: the
+    integral cross-complementarity compares interval averages (see ``nodes.psi``).
     """
     terrain, sc = _bind(model, kind, sc, params)
     nq, nx, nc = model.nq, model.nx, model.n_contacts
@@ -71,13 +73,15 @@ def linearize_all(model, kind, sc, substeps, params, Xm, Xp, U, S, Phi, Gam, del
     out['theta/0'], out['theta/1'], out['theta/3'] = jth[0], jth[1], jth[3]
     out['theta/2'] = jth[2].reshape(jth[2].shape[:2] + (2 * nc,))
 
-    def psi(y_next, y_start):
-        return nodes.psi(nc, y_next, y_start, delta)
+    def psi(y_next, y_start, s):
+        scale = sc.t_nominal / s if cc_average else 1.0
+        return nodes.psi(nc, y_next, y_start, delta, scale)
 
     yn, ys = Xm[1:, aug.cc], Xp[:-1, aug.cc]
-    jpsi = jax.vmap(jax.jacfwd(psi, argnums=(0, 1)))(yn, ys)
-    out['psi/value'] = jax.vmap(psi)(yn, ys)
-    out['psi/0'], out['psi/1'] = jpsi
+    jpsi = jax.vmap(jax.jacfwd(psi, argnums=(0, 1, 2)))(yn, ys, S)
+    out['psi/value'] = jax.vmap(psi)(yn, ys, S)
+    out['psi/0'], out['psi/1'] = jpsi[0], jpsi[1]
+    out['psi/2'] = jpsi[2][..., None]
 
     def goal_fn(x):
         return nodes.goal_residual(model, x, params['goal_q'], params['mask_q'],
@@ -187,16 +191,17 @@ def link_segment_points(model):
     return np.array(segs)
 
 
-def kernels_for(model, kind, sc, substeps, verify_substeps):
+def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True):
     """The jitted kernels for this structure, built once per process (thread-safe)."""
     key = (id(model), kind, sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, int(substeps),
-           int(verify_substeps))
+           int(verify_substeps), bool(cc_average))
     with _LOCK:
         k = _CACHE.get(key)
         if k is None:
             args = (model, kind, sc)
             k = Kernels(
-                linearize=jax.jit(partial(linearize_all, *args, int(substeps))),
+                linearize=jax.jit(partial(linearize_all, *args, int(substeps),
+                                          bool(cc_average))),
                 aux_increments=jax.jit(partial(aux_increments, *args, int(substeps))),
                 dense=jax.jit(partial(dense, *args, int(substeps))),
                 dense_verify=jax.jit(partial(dense, *args, int(verify_substeps))),

@@ -53,15 +53,19 @@ def theta(model, terrain, sc, x_minus, v_plus, Phi, Gam, delta):
     return rows.reshape(-1)
 
 
-def psi(nc, y_next_minus, y_plus, delta):
+def psi(nc, y_next_minus, y_plus, delta, scale=1.0):
     """Relaxed integral cross-complementarity Ψ^δ ≤ 0 over one interval, ``(3 nc,)``.
 
     ``y_next_minus, y_plus (5 nc,)`` are the cross-complementarity states at the end and start of
-    the interval; their difference is the interval integral of each integrand (eq. 11). Rows per
-    contact: FB^δ(∫φⁿ, ∫sd), FB^δ(∫φⁿ, ∫|λ|~), FB^δ(∫γ, ∫ρ). The nonnegativity of each
-    integral, the other half of (16), is a linear constraint (``problem.py``).
+    the interval; their difference is the interval integral of each integrand (eq. 11), in units
+    of T̄. ``scale`` multiplies the differences before the FB functions: ``T̄/S`` turns them into
+    interval averages (the integrals in normalized time τ), so the relaxation bounds the product
+    of the averages by δ/2 whatever the interval length (Proposition 1 holds for any positive
+    weight of the integrals). Rows per contact: FB^δ(∫φⁿ, ∫sd), FB^δ(∫φⁿ, ∫|λ|~),
+    FB^δ(∫γ, ∫ρ). The nonnegativity of each integral, the other half of (16), is a linear
+    constraint (``problem.py``).
     """
-    d = (y_next_minus - y_plus).reshape(nc, N_CC)
+    d = ((y_next_minus - y_plus) * scale).reshape(nc, N_CC)
     rows = jnp.stack([dyn.fischer_burmeister(d[:, CC_PHI], d[:, CC_SD], delta),
                       dyn.fischer_burmeister(d[:, CC_PHI], d[:, CC_LAMBDA], delta),
                       dyn.fischer_burmeister(d[:, CC_GAMMA], d[:, CC_RHO], delta)], axis=-1)

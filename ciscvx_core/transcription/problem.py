@@ -120,7 +120,7 @@ class CitoProblem:
         # (17c) integral cross-complementarity, and (16) nonnegativity of each integral
         ncc = N_CC * nc
         groups.append(LinearizedInequality('psi', N - 1, 3 * nc,
-                                           (iXm[1:, aug.cc], iXp[:-1, aug.cc]),
+                                           (iXm[1:, aug.cc], iXp[:-1, aug.cc], iS[:, None]),
                                            row_scale=settings.row_scale_complementarity))
         eye = np.eye(ncc)
         groups.append(LinearInequality(
@@ -181,7 +181,8 @@ class CitoProblem:
         self.objective = Objective(diag=np.zeros(layout.n), linear=linear)
 
         self.kernels = kernels_for(model, self.terrain.kind, sc, settings.substeps,
-                                   settings.verify_substeps)
+                                   settings.verify_substeps,
+                                   bool(settings.complementarity_average))
         self._sub = None
 
     # -- scales of MuJoCo coordinates for the goal rows
