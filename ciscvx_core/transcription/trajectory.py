@@ -89,6 +89,12 @@ class Verification:
     max_friction_cone: float       # N
     goal_distance: float           # MuJoCo coordinate units (m or rad)
     report: str
+    # Physical reading of the complementarity figures (reported, not gated): over the points
+    # where a contact carries more than 1 % of m g, the largest distance of that contact from
+    # the terrain (m) and the largest stationarity residual |λ| = |vᵗ + γ ∂|φᵗ|/∂φᵗ| (m/s),
+    # i.e. tangential motion not explained by maximum dissipation.
+    max_loaded_lift: float = 0.0
+    max_loaded_slip: float = 0.0
 
     def as_dict(self):
         return asdict(self)
@@ -112,6 +118,9 @@ def verify(problem, sol):
              (pos(phin) / sc.force, np.abs(lam) / sc.velocity),
              (pos(gamma) / sc.velocity, pos(rho) / sc.force)]
     comp = max(float(np.max(a.max(axis=1) * b.max(axis=1))) for a, b in pairs)
+    loaded = phin > 0.01 * sc.force
+    lift = float(sd[loaded].max()) if loaded.any() else 0.0
+    slip = float(np.abs(lam)[loaded].max()) if loaded.any() else 0.0
     qpos_f, qvel_f = dyn.to_mujoco(model, sol['Xp'][-1, :nq], sol['Xp'][-1, nq:nx])
     p = problem.params
     gd = np.concatenate([np.abs(np.asarray(qpos_f) - p['goal_q'])[p['mask_q'] > 0],
@@ -127,4 +136,5 @@ def verify(problem, sol):
     failed = [f'{k} = {v:.3g} > {tols[k]:.3g}' for k, v in figures.items()
               if not np.isfinite(v) or v > tols[k]]
     report = 'all continuous-time checks passed' if not failed else '; '.join(failed)
-    return Verification(passed=not failed, report=report, **figures)
+    return Verification(passed=not failed, report=report, max_loaded_lift=max(lift, 0.0),
+                        max_loaded_slip=slip, **figures)
