@@ -25,9 +25,10 @@ def _dense(K, r, n, terms, jac):
 class Instance:
     """A random small subproblem exercising every constraint kind."""
 
-    def __init__(self, seed, use_update=True):
+    def __init__(self, seed, use_update=True, patterned=False, check_pattern=True):
         rng = np.random.default_rng(seed)
         self.rng = rng
+        self.patterned = patterned
         N, nx, nu = 4, 3, 5
         self.layout = VariableLayout([
             Block('X', (N, nx), scale=rng.uniform(0.5, 5.0, (N, nx)),
@@ -39,26 +40,38 @@ class Instance:
         X, U, F = lay.index('X'), lay.index('U'), lay.index('F')
         self.x0 = rng.normal(size=nx)
         # dynamics-like defects: X[k+1] vs X[k], U[k:k+2]; the third term overlaps the first
-        self.dyn_terms = (Term(X[:3]), Term(np.stack([U[k:k + 2] for k in range(3)])),
+        # patterns (used when patterned): shared (r, w), per instance (K, r, w), identity
+        pat = rng.uniform(size=(3, 3)) < 0.5 if patterned else None
+        pat_u = rng.uniform(size=(3, 3, 2)) < 0.5 if patterned else None
+        pat_c = np.array([[True, False, True], [False, True, True]]) if patterned else None
+        pat_l = rng.uniform(size=(2, 2, nu)) < 0.6 if patterned else None
+        if patterned:
+            pat_u[0] = False                 # an instance whose term has no entry at all
+        self.dyn_terms = (Term(X[:3], pattern=pat),
+                          Term(np.stack([U[k:k + 2] for k in range(3)]), pattern=pat_u),
                           Term(np.concatenate([X[:3, :1], X[1:, :]], axis=1)))
-        self.comp_terms = (Term(F),)
-        self.lim_terms = (Term(U[None, :].repeat(2, axis=0)),)
+        self.comp_terms = (Term(F, pattern=pat_c),)
+        self.lim_terms = (Term(U[None, :].repeat(2, axis=0), pattern=pat_l),)
         u0 = rng.uniform(-1.0, 1.0, nu)
         Jlim = rng.normal(size=(2, 2, nu))
+        if patterned:
+            Jlim = Jlim * pat_l
         self.lim_data = GroupData(value=-(Jlim @ u0) - 1.0, jac={0: Jlim})
         self.init_data = GroupData(value=-self.x0[None, :], jac={0: np.eye(nx)[None]})
         self.groups = [
             LinearizedEquality('dyn', 3, nx, self.dyn_terms, row_scale=rng.uniform(0.5, 4, nx)),
             LinearizedInequality('comp', 3, 2, self.comp_terms,
                                  row_scale=rng.uniform(0.5, 4, (3, 2))),
-            LinearEquality('init', 1, nx, (Term(X[:1]),), row_scale=2.0, data=self.init_data),
+            LinearEquality('init', 1, nx, (Term(X[:1], pattern=np.eye(nx, dtype=bool)
+                                                if patterned else None),),
+                           row_scale=2.0, data=self.init_data),
             LinearInequality('lim', 2, 2, self.lim_terms, row_scale=[1.0, 3.0]),
             SecondOrderCone('fric', 3, F[:, :2], F[:, 2], mu=np.array([0.7, 1.0, 0.5])),
             Bounds(U, lo=-2.0, hi=2.0),
             Bounds(F[:, 2], lo=0.0, hi=np.inf, name='fn'),
         ]
         settings = SubproblemSettings(use_update=use_update, tol_gap_abs=1e-11, tol_gap_rel=1e-11,
-                                      tol_feas=1e-11)
+                                      tol_feas=1e-11, check_pattern=check_pattern)
         self.sub = ConvexSubproblem(lay, self.groups, settings)
 
     def random_data(self, rng):
@@ -68,9 +81,10 @@ class Instance:
         data = {
             'dyn': GroupData(value=rng.normal(size=(3, 3)),
                              jac={t: rng.normal(size=(3, 3, term.cols.shape[1]))
+                                  * term.mask(3, 3)
                                   for t, term in enumerate(self.dyn_terms)}),
             'comp': GroupData(value=rng.normal(size=(3, 2)),
-                              jac={0: rng.normal(size=(3, 2, 3))}),
+                              jac={0: rng.normal(size=(3, 2, 3)) * self.comp_terms[0].mask(3, 2)}),
             'lim': self.lim_data,
         }
         diag = rng.uniform(0.0, 2.0, n)
@@ -249,3 +263,124 @@ def test_iteration_limit_is_a_failure_value():
     res = sub.solve()
     assert res.status == SubproblemStatus.MAX_ITERATIONS and not res.ok
     assert 'iteration limit' in res.message
+
+
+# ------------------------------------------------------------------------------------------------
+# Structural sparsity patterns (Term.pattern)
+# ------------------------------------------------------------------------------------------------
+def _dense_copy(inst):
+    """The same subproblem with every pattern dropped (dense terms)."""
+    import dataclasses
+    groups = []
+    for g in inst.groups:
+        if hasattr(g, 'terms'):
+            g = dataclasses.replace(g, terms=tuple(Term(t.cols) for t in g.terms))
+        groups.append(g)
+    return ConvexSubproblem(inst.layout, groups, inst.sub.settings)
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+def test_patterned_groups_match_dense_and_cvxpy(seed):
+    inst = Instance(seed, patterned=True)
+    dense = _dense_copy(inst)
+    # fewer structural entries: only the kept ones (the cones, bounds and slacks are shared)
+    kept = sum(int(t.mask(g.K, g.r).sum()) for g in inst.groups if hasattr(g, 'terms')
+               for t in g.terms)
+    full = sum(g.K * g.r * t.cols.shape[1] for g in inst.groups if hasattr(g, 'terms')
+               for t in g.terms)
+    assert kept < full and inst.sub.nnz < dense.nnz
+    rng = np.random.default_rng(200 + seed)
+    for _ in range(2):            # the second round goes through Clarabel's update path
+        zbar, data, obj = inst.random_data(rng)
+        inst.sub.update(zbar, data, obj, W_PX, W_EP)
+        dense.update(zbar, data, obj, W_PX, W_EP)
+        res, ref_d = inst.sub.solve(), dense.solve()
+        assert res.ok and ref_d.ok, (res.message, ref_d.message)
+        # A restricted to the dense pattern's structure is the same matrix
+        assert abs(inst.sub.A - dense.A).max() <= 1e-12 * abs(dense.A).max()
+        np.testing.assert_allclose(inst.sub.b, dense.b, rtol=1e-12, atol=1e-12)
+        # same data, different KKT pattern: the optima agree to the interior-point accuracy
+        # (z ~ sqrt(gap) at degenerate cone tips, see test_matches_cvxpy_oracle)
+        scale = max(1.0, np.linalg.norm(ref_d.z))
+        assert np.linalg.norm(res.z - ref_d.z) <= 2e-6 * scale
+        assert _close(res.objective, ref_d.objective, 1e-8)
+        ref = inst.oracle(zbar, data, obj)
+        assert np.linalg.norm(res.z - ref['z']) <= 2e-6 * max(1.0, np.linalg.norm(ref['z']))
+        assert _close(res.objective, ref['objective'], 1e-6)
+        assert _close(res.J_ep, ref['J_ep'], 1e-6)
+    assert res.used_update
+
+
+def test_per_instance_pattern_structure():
+    """Each instance's rows of A hold exactly its pattern's entries (scaled J D)."""
+    lay = VariableLayout([Block('v', (4,), scale=[1.0, 2.0, 3.0, 4.0], offset=0.5)])
+    v = lay.index('v')
+    pat = np.array([[[True, False, False, True]], [[False, True, True, False]]])
+    grp = LinearizedEquality('g', 2, 1, (Term(np.stack([v, v]), pattern=pat),))
+    sub = ConvexSubproblem(lay, [grp])
+    assert sub.nnz == 4 + 2 * 2 * 2            # kept entries + slack entries (+I, -I, >= 0)
+    J = np.array([[[1.0, 0.0, 0.0, 2.0]], [[0.0, 3.0, -1.0, 0.0]]])
+    sub.update(np.zeros(4), {'g': GroupData(value=np.array([[0.5], [0.25]]), jac={0: J})},
+               Objective(np.zeros(4), np.zeros(4)), 1.0, 1.0)
+    A = sub.A.toarray()[sub.group_rows('g'), :4]
+    np.testing.assert_allclose(A, J[:, 0, :] * lay.scale)
+    # b = rs (J (zbar - c) - g) with zbar = 0, c = 0.5
+    np.testing.assert_allclose(sub.b[sub.group_rows('g')],
+                               J[:, 0, :] @ np.full(4, -0.5) - [0.5, 0.25])
+    res = sub.solve()
+    assert res.ok
+
+
+def test_out_of_pattern_entry_raises_readable_error():
+    inst = Instance(6, patterned=True)
+    rng = np.random.default_rng(11)
+    zbar, data, obj = inst.random_data(rng)
+    term = inst.dyn_terms[1]
+    k, i, j = (int(a) for a in np.argwhere(~term.mask(3, 3))[3])
+    bad = {t: np.array(J) for t, J in data['dyn'].jac.items()}
+    bad[1][k, i, j] = 0.125
+    bad_data = dict(data, dyn=GroupData(value=data['dyn'].value, jac=bad))
+    with pytest.raises(ValueError) as err:
+        inst.sub.update(zbar, bad_data, obj, W_PX, W_EP)
+    msg = str(err.value)
+    col = int(term.cols[k, j])
+    for part in ("group 'dyn'", 'term 1', 'outside its sparsity pattern',
+                 f'instance k={k}, row i={i}, column j={j}', f'z[{col}]', "block 'U'",
+                 '1 nonzero entry'):
+        assert part in msg, (part, msg)
+    # a NaN outside the pattern is caught as well
+    bad[1][k, i, j] = np.nan
+    with pytest.raises(ValueError, match='outside its sparsity pattern'):
+        inst.sub.update(zbar, bad_data, obj, W_PX, W_EP)
+    # hard groups are checked too (at declaration-time data and on refresh)
+    bad_lim = GroupData(value=inst.lim_data.value, jac={0: np.ones((2, 2, 5))})
+    with pytest.raises(ValueError, match="group 'lim': term 0"):
+        inst.sub.update(zbar, dict(data, lim=bad_lim), obj, W_PX, W_EP)
+    # without the check the entries outside the pattern are ignored (dropped)
+    off = Instance(6, patterned=True, check_pattern=False)
+    bad[1][k, i, j] = 0.125
+    off.sub.update(zbar, bad_data, obj, W_PX, W_EP)
+    ref = Instance(6, patterned=True)
+    ref.sub.update(zbar, data, obj, W_PX, W_EP)
+    np.testing.assert_array_equal(off.sub.A.data, ref.sub.A.data)
+    np.testing.assert_array_equal(off.sub.b, ref.sub.b)
+    # ... also in the hard-row normalization (max over the kept entries only)
+    off2 = Instance(6, patterned=True, check_pattern=False)
+    big = GroupData(value=ref.lim_data.value,
+                    jac={0: ref.lim_data.jac[0] + 1e3 * ~ref.lim_terms[0].mask(2, 2)})
+    off2.sub.update(zbar, dict(data, lim=big), obj, W_PX, W_EP)
+    np.testing.assert_allclose(off2.sub.A.data, ref.sub.A.data, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(off2.sub.b, ref.sub.b, rtol=1e-15, atol=0)
+
+
+def test_pattern_validation():
+    v = np.arange(3)
+    with pytest.raises(ValueError, match='shape'):
+        Term(v[None], pattern=np.ones((2, 2), bool))
+    with pytest.raises(ValueError, match='per instance'):
+        Term(np.stack([v, v]), pattern=np.ones((3, 1, 3), bool))
+    with pytest.raises(ValueError, match='boolean'):
+        Term(v[None], pattern=np.full((1, 3), 0.5))
+    assert Term(v[None], pattern=np.ones((1, 3), int)).pattern.dtype == bool
+    with pytest.raises(ValueError, match='r = 2'):
+        LinearizedEquality('g', 1, 2, (Term(v[None], pattern=np.ones((1, 3), bool)),))

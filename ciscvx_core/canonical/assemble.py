@@ -10,7 +10,11 @@ Clarabel's variable is ``x = [zhat (n,); nu (n_slack,)]``. With ``z = D zhat + c
     P = diag(D^2 Q + 2 w_px, 0),   q = [D (Q c + l) - 2 w_px zbarhat;  w_ep 1]
 
 The CSC patterns of ``A`` and ``P`` (and the cone list) are fixed in the constructor;
-:meth:`ConvexSubproblem.update` only writes ``A.data``, ``P.data``, ``b`` and ``q``.
+:meth:`ConvexSubproblem.update` only writes ``A.data``, ``P.data``, ``b`` and ``q``. The pattern
+of ``A`` holds, per term group, the kept entries of each term (its ``Term.pattern``, or the whole
+dense (K, r, w) block), the slack entries and the entries of cones and bounds; entries that two
+terms write at the same (row, column) are summed. Clarabel's update path gets the values in this
+original CSC order.
 """
 import dataclasses
 import time
@@ -101,6 +105,8 @@ class ConvexSubproblem:
                 raise ValueError(f'duplicate constraint group name {g.name!r}')
             names.add(g.name)
             c = canonicalize(g, layout, slack_start)
+            if c.filler is not None:
+                c.filler.check_pattern = bool(self.settings.check_pattern)
             slack_start += c.n_slack
             canons.append(c)
             named.append(g)
@@ -223,7 +229,8 @@ class ConvexSubproblem:
 
         Raises:
             ValueError: wrong shapes (e.g. a Jacobian not (K, r, w)), missing or unknown data,
-                non-finite values, an nnz mismatch.
+                non-finite values, an nnz mismatch, a Jacobian with a nonzero outside its
+                term's sparsity pattern (with ``settings.check_pattern``).
         """
         t0 = time.perf_counter()
         lay = self.layout

@@ -31,6 +31,11 @@ class SubproblemSettings:
         direct_solve_method: 'qdldl' (default; 'faer' was 5-10 % slower here).
         max_threads: 0 = Clarabel's default.
         normalize_hard_rows: row-normalize hard linear rows once at set-up (Sec. VI).
+        check_pattern: on every update, verify that no Jacobian of a term with a sparsity
+            pattern (``Term(cols, pattern)``) has a nonzero outside it (``ValueError`` naming
+            group, term, instance, row and column). Not a Clarabel setting; cheap (one
+            ``count_nonzero`` per patterned block, 0.02-0.11 ms per iteration at N = 15), so on
+            by default.
     """
 
     tol_gap_abs: float = 1e-8
@@ -47,6 +52,7 @@ class SubproblemSettings:
     direct_solve_method: str = 'qdldl'
     max_threads: int = 0
     normalize_hard_rows: bool = True
+    check_pattern: bool = True
 
     def __post_init__(self):
         self.validate()

@@ -5,7 +5,13 @@ constraints, exact l1 penalty; convex constraints kept intact)::
 
     value[k] = const[k] + sum_terms J_term[k] @ z[cols_term[k]],    k = 0..K-1,  (r,) rows each
 
-with dense Jacobian blocks ``J_term`` of shape (K, r, w) for ``Term(cols (K, w))``.
+with Jacobian blocks ``J_term`` of shape (K, r, w) for ``Term(cols (K, w))``, always passed dense
+(:class:`GroupData`). A term may declare a fixed boolean sparsity ``pattern`` (shared ``(r, w)``
+or per instance ``(K, r, w)``): only the pattern's entries enter the CSC structure of ``A`` and
+are written each iteration; every entry outside it must be exactly zero in every iterate (a
+structural zero of the math, checked on every fill unless ``check_pattern`` is off). With
+``P_t`` the pattern (all True when None), every identity below reads ``J_t`` as ``J_t * P_t``:
+the rows, their right-hand sides and the hard-row normalization all use the kept entries only.
 
 The canonicalizers produce Clarabel's conic form ``A x + s = b, s in cone`` over the solver vector
 ``x = [zhat (n,), slacks]``, where ``z = D zhat + c`` (the layout's affine scaling, Sec. VI), so
@@ -17,7 +23,8 @@ only the data-dependent entry values and right-hand sides.
 Row scaling ``row_scale`` (shape (r,) or (K, r), fixed, > 0) multiplies a group's rows before
 they enter ``A``; for penalized rows it defines the units of the l1 penalty ``J_ep``. Hard rows
 (linear equalities/inequalities) are additionally row-normalized once (preconditioning, Sec. VI),
-from the first data they receive; SOC rows are scaled uniformly per cone.
+from the first data they receive (the max over the kept entries of each row); SOC rows are scaled
+uniformly per cone.
 """
 from dataclasses import dataclass, field
 
@@ -31,13 +38,18 @@ ZERO, NONNEG, SOC = 'zero', 'nonneg', 'soc'
 # ------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Term:
-    """One dense Jacobian block of a group: instance k uses the variables ``z[cols[k]]``.
+    """One Jacobian block of a group: instance k uses the variables ``z[cols[k]]``.
 
     Attributes:
         cols: (K, w) int global variable indices (from ``VariableLayout.index``).
+        pattern: optional boolean structural sparsity of the block, shared by every instance
+            ``(r, w)`` or per instance ``(K, r, w)``; None = dense (every entry kept). Entry
+            ``[k, i, j]`` outside the pattern must be exactly zero in every iterate's Jacobian;
+            only the kept entries enter the constraint matrix. Fixed at set-up like ``cols``.
     """
 
     cols: np.ndarray
+    pattern: np.ndarray = None
 
     def __post_init__(self):
         cols = np.asarray(self.cols)
@@ -49,6 +61,35 @@ class Term:
         cols = cols.astype(np.int64)
         cols.setflags(write=False)
         object.__setattr__(self, 'cols', cols)
+        if self.pattern is not None:
+            pat = np.asarray(self.pattern)
+            if pat.dtype != bool:
+                if not (np.issubdtype(pat.dtype, np.number) and np.all((pat == 0) | (pat == 1))):
+                    raise ValueError('Term.pattern must be boolean (or 0/1), got dtype '
+                                     f'{pat.dtype}')
+                pat = pat.astype(bool)
+            w = cols.shape[1]
+            if pat.ndim not in (2, 3) or pat.shape[-1] != w:
+                raise ValueError(f'Term.pattern must have shape (r, {w}) or (K, r, {w}) for '
+                                 f'cols of shape {cols.shape}, got {pat.shape}')
+            if pat.ndim == 3 and pat.shape[0] != cols.shape[0]:
+                raise ValueError(f'Term.pattern of shape {pat.shape} is per instance but cols '
+                                 f'have K = {cols.shape[0]} instances')
+            pat = pat.copy()
+            pat.setflags(write=False)
+            object.__setattr__(self, 'pattern', pat)
+
+    @property
+    def dense(self) -> bool:
+        """True when the term has no pattern (every entry kept)."""
+        return self.pattern is None
+
+    def mask(self, K: int, r: int) -> np.ndarray:
+        """The (K, r, w) boolean mask of the kept entries (a read-only broadcast view)."""
+        w = self.cols.shape[1]
+        if self.pattern is None:
+            return np.broadcast_to(np.ones((), bool), (K, r, w))
+        return np.broadcast_to(self.pattern, (K, r, w))
 
 
 @dataclass(frozen=True)
@@ -84,6 +125,10 @@ class _TermGroup:
             if t.cols.shape[0] != self.K:
                 raise ValueError(f'group {self.name!r}: term {i} has cols of shape '
                                  f'{t.cols.shape}, expected ({self.K}, w)')
+            if t.pattern is not None and t.pattern.shape[-2] != self.r:
+                raise ValueError(f'group {self.name!r}: term {i} has a pattern of shape '
+                                 f'{t.pattern.shape}, expected (r, w) or (K, r, w) with '
+                                 f'r = {self.r}')
         try:
             rs = np.broadcast_to(np.asarray(self.row_scale, dtype=float),
                                  (self.K, self.r)).copy()
@@ -242,25 +287,76 @@ class GroupCanon:
         return self.filler.fill(data, zbar)
 
 
+class _TermEntries:
+    """The kept entries of one term of a group, in ravel order of its (K, r, w) Jacobian.
+
+    Attributes:
+        sel: (E,) flat indices into the (K, r, w) Jacobian of the kept entries (None = dense,
+            every entry in ravel order); n_outside: how many entries the pattern drops.
+        rows: (E,) local row ``k r + i``; cols: (E,) global variable; dscale: (E,) ``D[cols]``
+            (patterned terms; a dense term uses ``scale_cols`` (K, 1, w)).
+    """
+
+    def __init__(self, term, K, r, scale):
+        w = term.cols.shape[1]
+        self.shape = (K, r, w)
+        self.dense = term.pattern is None
+        if self.dense:
+            self.sel, self.n_outside, self.dscale = None, 0, None
+            self.rows = np.broadcast_to(
+                np.arange(K * r, dtype=np.int64).reshape(K, r)[:, :, None], (K, r, w)).ravel()
+            self.cols = np.broadcast_to(term.cols[:, None, :], (K, r, w)).ravel()
+            self.scale_cols = scale[term.cols][:, None, :]                       # (K, 1, w)
+        else:
+            flat = term.mask(K, r).ravel()
+            self.sel = np.flatnonzero(flat)
+            self.n_outside = int(flat.size - self.sel.size)
+            k, i, j = np.unravel_index(self.sel, (K, r, w))
+            self.rows = (k * r + i).astype(np.int64)
+            self.cols = term.cols[k, j]
+            self.scale_cols = None
+            self.dscale = scale[self.cols]
+        self.n = self.rows.size
+
+
+def _describe_variable(layout, index):
+    """'z[i] (block 'X'[k, j])' for a global variable index."""
+    for blk in getattr(layout, 'blocks', ()):
+        sl = layout.slice(blk.name)
+        if sl.start <= index < sl.stop:
+            pos = np.unravel_index(index - sl.start, blk.shape) if blk.shape else ()
+            return f'z[{index}] (block {blk.name!r}{list(int(p) for p in pos)})'
+    return f'z[{index}]'
+
+
 class _TermFiller:
     """Entry values and right-hand sides of a term group, shared by the four term kinds.
 
     With ``rs`` the (K, r) row scale, ``eta`` the (K, r) hard-row normalization (1 for penalized
-    rows), ``D``/``c`` the layout scaling, it writes::
+    rows), ``D``/``c`` the layout scaling and ``P_t`` term t's sparsity pattern (all True when
+    dense), it writes, for the kept entries ``P_t[k, i, j]`` only::
 
         A entries of term t, instance k, row i, column j:  eta rs J_t[k, i, j] D[cols_t[k, j]]
         penalized:  b = rs (J (zbar - c) - g(zbar))            (g = data.value)
         hard:       b = -eta rs (const + J c)                  (const = data.value or 0)
+
+    where ``J`` means ``sum_t J_t * P_t``. Entries are gathered with precomputed flat indices
+    (no per-entry Python work). ``check_pattern`` (default True): every fill verifies that the
+    Jacobian of each patterned term has no nonzero outside its pattern (one ``count_nonzero``
+    of the dense block against that of the kept entries) and raises a ``ValueError`` naming the
+    group, term, instance, row and column otherwise.
     """
 
     def __init__(self, group, layout, penalized):
         self.group = group
+        self.layout = layout
         self.penalized = penalized
         self.scale = np.asarray(layout.scale)
         self.offset = np.asarray(layout.offset)
         self.widths = [t.cols.shape[1] for t in group.terms]
-        self.n_entries = sum(group.K * group.r * w for w in self.widths)
-        self.scale_cols = [self.scale[t.cols][:, None, :] for t in group.terms]  # (K, 1, w)
+        self.entries = [_TermEntries(t, group.K, group.r, self.scale) for t in group.terms]
+        self.n_entries = sum(e.n for e in self.entries)
+        self.check_pattern = True
         # Hard rows: normalization fixed from the first data seen, then kept (Sec. VI).
         self.eta = None if not penalized else np.ones((group.K, group.r))
         self.last = None
@@ -296,47 +392,94 @@ class _TermFiller:
                                  f'(K, r) = ({g.K}, {g.r})')
         return value, out
 
-    def _apply(self, jacs, vec):
-        """(K, r) = sum_t J_t[k] @ vec[cols_t[k]]."""
+    def _outside_error(self, t, J):
+        """The readable error for nonzeros of term t's Jacobian outside its pattern."""
         g = self.group
-        acc = np.zeros((g.K, g.r))
-        for t, J in zip(g.terms, jacs):
-            acc += np.einsum('krw,kw->kr', J, vec[t.cols])
-        return acc
+        term = g.terms[t]
+        bad = (J != 0.0) & ~term.mask(g.K, g.r)
+        k, i, j = (int(a) for a in np.argwhere(bad)[0])
+        count = int(bad.sum())
+        worst = float(np.nanmax(np.abs(J[bad]))) if np.any(~np.isnan(J[bad])) else np.nan
+        var = _describe_variable(self.layout, int(term.cols[k, j]))
+        return ValueError(
+            f'group {g.name!r}: term {t} Jacobian has {count} nonzero entr'
+            f'{"y" if count == 1 else "ies"} outside its sparsity pattern (largest |J| = '
+            f'{worst:.3g}); first at instance k={k}, row i={i}, column j={j} (variable {var}): '
+            f'J = {J[k, i, j]:.6g}. The pattern must contain every entry that can be nonzero.')
 
     def fill(self, data, zbar):
         g = self.group
         value, jacs = self._check(data)
         rs = g.row_scale
-        scaled = [J * sc for J, sc in zip(jacs, self.scale_cols)]          # J D, (K, r, w)
+        kr = g.K * g.r
+        kept, scaled = [], []
+        for t, (J, e) in enumerate(zip(jacs, self.entries)):
+            if e.dense:
+                kept.append(None)
+                scaled.append(J * e.scale_cols)                               # J D, (K, r, w)
+                continue
+            flat = J.reshape(-1)
+            js = flat[e.sel]
+            if self.check_pattern and e.n_outside and (
+                    np.count_nonzero(flat) != np.count_nonzero(js)):
+                raise self._outside_error(t, J)
+            kept.append(js)
+            scaled.append(js * e.dscale)                                      # (E,)
         if self.eta is None:
-            # Row normalization of hard rows, fixed once: eta = 1 / max_j |rs (J D)_ij|.
-            rowmax = np.zeros((g.K, g.r))
-            for S in scaled:
-                if S.size:
-                    rowmax = np.maximum(rowmax, np.abs(S).max(axis=2))
-            rowmax *= rs
+            # Row normalization of hard rows, fixed once: eta = 1 / max_j |rs (J D)_ij| over
+            # the kept entries.
+            rowmax = np.zeros(kr)
+            for S, e in zip(scaled, self.entries):
+                if not S.size:
+                    continue
+                if e.dense:
+                    rowmax = np.maximum(rowmax, np.abs(S).max(axis=2).ravel())
+                else:
+                    np.maximum.at(rowmax, e.rows, np.abs(S))
+            rowmax = rowmax.reshape(g.K, g.r) * rs
             self.eta = np.where(rowmax > 0.0, 1.0 / np.where(rowmax > 0.0, rowmax, 1.0), 1.0)
         factor = self.eta * rs                                              # (K, r)
-        vals = np.concatenate([(S * factor[:, :, None]).ravel() for S in scaled]) \
-            if scaled else np.zeros(0)
+        fflat = factor.ravel()
+        vals = [(S * factor[:, :, None]).ravel() if e.dense else S * fflat[e.rows]
+                for S, e in zip(scaled, self.entries)]
+        vals = np.concatenate(vals) if vals else np.zeros(0)
         if self.penalized:
-            b = rs * (self._apply(jacs, zbar - self.offset) - value)
+            b = rs * (self._apply(jacs, kept, zbar - self.offset) - value)
         else:
-            b = -factor * (value + self._apply(jacs, self.offset))
+            b = -factor * (value + self._apply(jacs, kept, self.offset))
         self.last = data
         return vals, b.ravel()
 
+    def _apply(self, jacs, kept, vec):
+        """(K, r) = sum_t (J_t * P_t)[k] @ vec[cols_t[k]]."""
+        g = self.group
+        kr = g.K * g.r
+        acc = np.zeros(kr)
+        for t, J, js, e in zip(g.terms, jacs, kept, self.entries):
+            if e.dense:
+                acc += np.einsum('krw,kw->kr', J, vec[t.cols]).ravel()
+            elif e.n:
+                acc += np.bincount(e.rows, weights=js * vec[e.cols], minlength=kr)
+        return acc.reshape(g.K, g.r)
+
 
 def _term_structure(group):
-    """Local rows and columns of the J entries of ``group``: entry order ravel of (K, r, w)."""
+    """Local rows and columns of the kept J entries of ``group``, term by term, each term's in
+    ravel order of its (K, r, w) block restricted to its pattern (the order ``fill`` writes)."""
     K, r = group.K, group.r
     rows, cols = [], []
     local = np.arange(K * r, dtype=np.int64).reshape(K, r)
     for t in group.terms:
         w = t.cols.shape[1]
-        rows.append(np.broadcast_to(local[:, :, None], (K, r, w)).ravel())
-        cols.append(np.broadcast_to(t.cols[:, None, :], (K, r, w)).ravel())
+        r_all = np.broadcast_to(local[:, :, None], (K, r, w))
+        c_all = np.broadcast_to(t.cols[:, None, :], (K, r, w))
+        if t.pattern is None:
+            rows.append(r_all.ravel())
+            cols.append(c_all.ravel())
+        else:
+            m = t.mask(K, r)
+            rows.append(r_all[m])
+            cols.append(c_all[m])
     if not rows:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     return np.concatenate(rows), np.concatenate(cols)
@@ -358,6 +501,9 @@ def canonicalize_linearized_equality(group, layout, slack_start):
 
         [rs J D, -I, +I] x + s = rs (J (zbar - c) - g(zbar)),   s in {0}^(Kr)
         [0, -I, 0; 0, 0, -I] x + s = 0,                          s in R+^(2Kr)
+
+    ``J`` is ``sum_t J_t * P_t`` (the term patterns): ``rs J D`` has one structural entry per
+    kept Jacobian entry, and the identity is exact because ``J_t`` vanishes outside ``P_t``.
     """
     rows, cols = _term_structure(group)
     _check_cols(group.name, cols, layout.n)
@@ -384,6 +530,8 @@ def canonicalize_linearized_inequality(group, layout, slack_start):
 
         [rs J D, -I] x + s = rs (J (zbar - c) - g(zbar)),   s in R+^(Kr)
         [0, -I] x + s = 0,                                   s in R+^(Kr)
+
+    ``J`` is ``sum_t J_t * P_t`` (one structural entry per kept Jacobian entry).
     """
     rows, cols = _term_structure(group)
     _check_cols(group.name, cols, layout.n)
@@ -409,9 +557,13 @@ def _canonicalize_linear(group, layout, cone, kind):
 def canonicalize_linear_equality(group, layout, slack_start=0):
     """Hard affine equality (a convex constraint of (17), kept intact).
 
-    Identity: ``const + J z = 0``. With the fixed normalization ``eta = 1/max|rs J D|`` per row::
+    Identity: ``const + J z = 0``. With the fixed normalization ``eta = 1/max|rs J D|`` per row
+    (the max over the row's kept entries)::
 
         eta rs J D zhat + s = -eta rs (const + J c),   s in {0}^(Kr)
+
+    with ``J = sum_t J_t * P_t`` (identity blocks declared with an identity pattern cost one
+    entry per row, not w).
     """
     return _canonicalize_linear(group, layout, ZERO, 'linear_eq')
 
@@ -422,6 +574,8 @@ def canonicalize_linear_inequality(group, layout, slack_start=0):
     Identity: ``const + J z <= 0``::
 
         eta rs J D zhat + s = -eta rs (const + J c),   s in R+^(Kr)
+
+    with ``J = sum_t J_t * P_t`` and ``eta`` as for :func:`canonicalize_linear_equality`.
     """
     return _canonicalize_linear(group, layout, NONNEG, 'linear_ineq')
 
