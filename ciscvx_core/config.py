@@ -138,6 +138,9 @@ SOLVER_SETTINGS = {
     'complementarity_average': Setting(int, 0, 1, '1: the integral cross-complementarity '
                                        '(17c) compares interval averages (integrals in '
                                        'normalized time), 0: integrals in time / T-bar'),
+    'complementarity_weight_lambda': Setting(float, 1e-3, 1e6, 'weight of the integral of '
+                                             '|lambda|~ in its cross-complementarity pair '
+                                             '(17c): the pair is bounded by delta/(2 w)'),
     'row_scale_complementarity': Setting(float, 1e-6, 1e6, 'row scale of the relaxed '
                                          'complementarity rows (17c, 17f) in the l1 penalty'),
     'w_torque': Setting(float, 0.0, 1e6, 'weight of the cumulative squared joint torques'),
@@ -194,6 +197,7 @@ class SolverSettings:
     dilation_min: float = 0.1
     dilation_max: float = 1.0
     complementarity_average: int = 1
+    complementarity_weight_lambda: float = 1.0
     row_scale_complementarity: float = 1.0
     w_torque: float = 1.0
     w_time: float = 0.0

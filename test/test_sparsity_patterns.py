@@ -4,6 +4,7 @@ Each case linearizes a real problem (small N) at random perturbations of its ini
 checks that every Jacobian entry outside the pattern is exactly zero, that the patterns are far
 from dense, and that the patterned subproblem equals the dense one.
 """
+import dataclasses
 import numpy as np
 import pytest
 
@@ -90,9 +91,22 @@ def test_patterns_are_tight_for_the_dynamics(case):
         assert np.array_equal(seen, pats['dynamics'][t]), t
 
 
+def _dense(groups):
+    """The groups with every term's pattern removed (the problem's own groups are patterned)."""
+    return [dataclasses.replace(g, terms=tuple(Term(t.cols) for t in g.terms))
+            if hasattr(g, 'terms') else g for g in groups]
+
+
+def test_problem_groups_carry_the_patterns(case):
+    p, pats, _ = case
+    for g in p.groups:
+        for i, pat in pats.get(getattr(g, 'name', None), {}).items():
+            assert np.array_equal(np.asarray(g.terms[i].pattern, bool), np.asarray(pat, bool))
+
+
 def test_patterned_subproblem_equals_dense(case):
     p, pats, lins = case
-    sub_d = ConvexSubproblem(p.layout, p.groups, p.subproblem().settings)
+    sub_d = ConvexSubproblem(p.layout, _dense(p.groups), p.subproblem().settings)
     sub_p = ConvexSubproblem(p.layout, with_patterns(p.groups, pats), sub_d.settings)
     assert sub_p.settings.check_pattern
     assert sub_p.nnz < 0.6 * sub_d.nnz, (sub_p.nnz, sub_d.nnz)

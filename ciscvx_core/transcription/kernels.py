@@ -33,8 +33,8 @@ def _bind(model, kind, sc, params):
     return terrain, replace(sc, t_nominal=params['t_nominal'])
 
 
-def linearize_all(model, kind, sc, substeps, cc_average, params, Xm, Xp, U, S, Phi, Gam,
-                  delta):
+def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, params, Xm, Xp, U, S,
+                  Phi, Gam, delta):
     """Values and Jacobians of every nonconvex constraint of (17) at one iterate.
 
     The math is written for one interval / one node (``augmented.py``, ``nodes.py``) and vmapped
@@ -42,7 +42,8 @@ def linearize_all(model, kind, sc, substeps, cc_average, params, Xm, Xp, U, S, P
     intervals"). Shapes: ``Xm, Xp (N, nx̃)``, ``U (N−1, 2, nu)``, ``S (N−1,)``,
     ``Phi (N, nc, 2)``, ``Gam (N, nc)``; ``delta`` scalar. Returns ``{'<group>/value': (K, r),
     '<group>/<term>': (K, r, w)}`` for the groups of ``problem.py``. ``cc_average``: the
-    integral cross-complementarity compares interval averages (see ``nodes.psi``).
+    integral cross-complementarity compares interval averages (see ``nodes.psi``);
+    ``weight_lambda`` weights its ∫|λ|~ argument.
     """
     terrain, sc = _bind(model, kind, sc, params)
     nq, nx, nc = model.nq, model.nx, model.n_contacts
@@ -75,7 +76,7 @@ def linearize_all(model, kind, sc, substeps, cc_average, params, Xm, Xp, U, S, P
 
     def psi(y_next, y_start, s):
         scale = sc.t_nominal / s if cc_average else 1.0
-        return nodes.psi(nc, y_next, y_start, delta, scale)
+        return nodes.psi(nc, y_next, y_start, delta, scale, weight_lambda)
 
     yn, ys = Xm[1:, aug.cc], Xp[:-1, aug.cc]
     jpsi = jax.vmap(jax.jacfwd(psi, argnums=(0, 1, 2)))(yn, ys, S)
@@ -191,17 +192,18 @@ def link_segment_points(model):
     return np.array(segs)
 
 
-def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True):
+def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True,
+                weight_lambda=1.0):
     """The jitted kernels for this structure, built once per process (thread-safe)."""
     key = (id(model), kind, sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, int(substeps),
-           int(verify_substeps), bool(cc_average))
+           int(verify_substeps), bool(cc_average), float(weight_lambda))
     with _LOCK:
         k = _CACHE.get(key)
         if k is None:
             args = (model, kind, sc)
             k = Kernels(
                 linearize=jax.jit(partial(linearize_all, *args, int(substeps),
-                                          bool(cc_average))),
+                                          bool(cc_average), float(weight_lambda))),
                 aux_increments=jax.jit(partial(aux_increments, *args, int(substeps))),
                 dense=jax.jit(partial(dense, *args, int(substeps))),
                 dense_verify=jax.jit(partial(dense, *args, int(verify_substeps))),

@@ -53,7 +53,7 @@ def theta(model, terrain, sc, x_minus, v_plus, Phi, Gam, delta):
     return rows.reshape(-1)
 
 
-def psi(nc, y_next_minus, y_plus, delta, scale=1.0):
+def psi(nc, y_next_minus, y_plus, delta, scale=1.0, weight_lambda=1.0):
     """Relaxed integral cross-complementarity Ψ^δ ≤ 0 over one interval, ``(3 nc,)``.
 
     ``y_next_minus, y_plus (5 nc,)`` are the cross-complementarity states at the end and start of
@@ -63,9 +63,13 @@ def psi(nc, y_next_minus, y_plus, delta, scale=1.0):
     of the averages by δ/2 whatever the interval length (Proposition 1 holds for any positive
     weight of the integrals). Rows per contact: FB^δ(∫φⁿ, ∫sd), FB^δ(∫φⁿ, ∫|λ|~),
     FB^δ(∫γ, ∫ρ). The nonnegativity of each integral, the other half of (16), is a linear
-    constraint (``problem.py``).
+    constraint (``problem.py``). ``weight_lambda`` multiplies the ∫|λ|~ argument (any positive
+    weight keeps Proposition 1): the pair's bound becomes ∫φⁿ·∫|λ|~ ≤ δ/(2 w). The smooth abs
+    is ≈ λ²/(2h) for |λ| < h, so w > 1 tightens the slip of a loaded foot by √w without
+    sharpening the kink that the RK substeps would have to resolve.
     """
     d = ((y_next_minus - y_plus) * scale).reshape(nc, N_CC)
+    d = d.at[:, CC_LAMBDA].multiply(weight_lambda)
     rows = jnp.stack([dyn.fischer_burmeister(d[:, CC_PHI], d[:, CC_SD], delta),
                       dyn.fischer_burmeister(d[:, CC_PHI], d[:, CC_LAMBDA], delta),
                       dyn.fischer_burmeister(d[:, CC_GAMMA], d[:, CC_RHO], delta)], axis=-1)

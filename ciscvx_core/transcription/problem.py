@@ -45,6 +45,7 @@ from ..scp import Linearization
 from .augmented import N_CC, AugmentedLayout
 from .kernels import kernels_for
 from .scales import task_scales
+from .sparsity import group_patterns, with_patterns
 
 
 class CitoProblem:
@@ -170,6 +171,8 @@ class CitoProblem:
             Bounds(iGam.reshape(-1), 0.0, np.inf, name='Gamma'),
             Bounds(iS, s_lo, s_hi, name='dilation')]
         self.groups = groups
+        # fixed structural sparsity of every Jacobian block (derived in sparsity.py)
+        self.groups = with_patterns(groups, group_patterns(self))
         self._const = const
 
         # (17a) objective: Σ_k Δ(cost state) = y_cost(N⁻) − y_cost(1⁺), plus final time.
@@ -182,7 +185,8 @@ class CitoProblem:
 
         self.kernels = kernels_for(model, self.terrain.kind, sc, settings.substeps,
                                    settings.verify_substeps,
-                                   bool(settings.complementarity_average))
+                                   bool(settings.complementarity_average),
+                                   float(settings.complementarity_weight_lambda))
         self._sub = None
 
     # -- scales of MuJoCo coordinates for the goal rows

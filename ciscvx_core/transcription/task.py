@@ -3,6 +3,7 @@
 Validation failures raise :class:`TaskError` with a machine-readable ``code`` (mapped to
 ``ciscvx_interfaces/ErrorCode`` by the ROS layer) and a readable message.
 """
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,13 +45,43 @@ class Task:
 
 
 def _vector(value, length, what, allow_nan):
-    try:
-        arr = np.asarray(value if value is not None else [], dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise TaskError('invalid_state', f'{what} must be a list of numbers')
-    if arr.size != length:
-        raise TaskError('invalid_state',
-                        f'{what} has {arr.size} entries, the robot needs {length}')
+    """``value`` as a float vector of ``length`` entries, or a :class:`TaskError`.
+
+    A list or tuple must hold plain numbers (``None`` already turned into NaN where allowed);
+    other sequences (NumPy / JAX arrays, ``array.array``) must have a numeric dtype. Booleans,
+    strings, mappings, scalars, nested lists and integers too large for a float are rejected,
+    and the length is checked before anything is converted (a huge or deeply nested input
+    costs nothing).
+    """
+    if value is None:
+        value = []
+    if isinstance(value, (list, tuple)):
+        if len(value) != length:
+            raise TaskError('invalid_state',
+                            f'{what} has {len(value)} entries, the robot needs {length}')
+        bad = [k for k, v in enumerate(value)
+               if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real)]
+        if bad:
+            raise TaskError('invalid_state', f'{what} must be a list of numbers; entries '
+                            f'{bad[:8]} are not (got {_short(value[bad[0]])})')
+        try:
+            arr = np.array(value, dtype=float)
+        except (OverflowError, TypeError, ValueError):
+            raise TaskError('invalid_state', f'{what} has entries too large for a float')
+    else:
+        arr = np.asarray(None)
+        if not isinstance(value, (str, bytes, dict)):
+            try:
+                arr = np.asarray(value)
+            except (OverflowError, TypeError, ValueError):
+                pass
+        if arr.ndim == 0 or arr.dtype.kind not in 'iuf':
+            raise TaskError('invalid_state', f'{what} must be a list of {length} numbers, got '
+                            f'{_short(value)}')
+        if arr.size != length:
+            raise TaskError('invalid_state',
+                            f'{what} has {arr.size} entries, the robot needs {length}')
+        arr = arr.astype(float).reshape(-1)
     bad = np.isinf(arr) | (np.isnan(arr) if not allow_nan else False)
     if np.any(bad):
         raise TaskError('invalid_state',
@@ -58,10 +89,39 @@ def _vector(value, length, what, allow_nan):
     return arr
 
 
+def _short(value, limit=60):
+    """``repr(value)`` cut to ``limit`` characters (messages stay readable for any input)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
+def _is_empty(value):
+    """None or an empty sequence (``initial_qvel``: zeros, ``goal_qvel``: all free)."""
+    if value is None:
+        return True
+    if isinstance(value, (str, bytes, dict)):
+        return False
+    try:
+        return len(value) == 0
+    except TypeError:
+        return False
+
+
 def _none_to_nan(values):
-    if values is None:
-        return None
+    if not isinstance(values, (list, tuple)):
+        return values          # None, an array, or a malformed value that _vector rejects
     return [np.nan if v is None else v for v in values]
+
+
+def _seconds(value):
+    """A horizon bound as a float (booleans, strings and huge integers are not seconds)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise TaskError('invalid_horizon', 'horizon needs numeric min and max (seconds), got '
+                        f'{_short(value)}')
+    try:
+        return float(value)
+    except (OverflowError, TypeError, ValueError):
+        raise TaskError('invalid_horizon', f'horizon bound {_short(value)} is not a float')
 
 
 MAX_START_PENETRATION = 1e-3   # m; a start deeper in the terrain than this is rejected
@@ -89,17 +149,27 @@ def make_task(model, *, terrain, initial_qpos, initial_qvel=None, goal_qpos=None
     ``initial_qvel`` empty or None means zeros; ``goal_qvel`` empty or None means all free.
     """
     if not isinstance(terrain, Terrain):
+        if isinstance(terrain, dict):
+            bad = [k for k in ('amplitude', 'wavelength') if k in terrain and (
+                isinstance(terrain[k], (bool, np.bool_))
+                or not isinstance(terrain[k], numbers.Real))]
+            if bad:
+                raise TaskError('unknown_terrain', f'terrain {bad[0]} must be a number, got '
+                                f'{_short(terrain[bad[0]])}')
         try:
             terrain = terrain_from_dict(terrain if terrain is not None else {'type': 'flat'})
         except (ValueError, TypeError, KeyError) as exc:
             raise TaskError('unknown_terrain', f'terrain: {exc}')
+    if not (np.isfinite(terrain.amplitude) and np.isfinite(terrain.wavelength)):
+        raise TaskError('unknown_terrain', f'terrain amplitude and wavelength must be finite, '
+                        f'got {terrain.amplitude!r}, {terrain.wavelength!r}')
     nq, nv = model.nq_mj, model.nv_mj
     q0 = _vector(initial_qpos, nq, 'initial qpos', allow_nan=False)
-    v0 = (np.zeros(nv) if initial_qvel is None or len(initial_qvel) == 0
+    v0 = (np.zeros(nv) if _is_empty(initial_qvel)
           else _vector(initial_qvel, nv, 'initial qvel', allow_nan=False))
     qf = _vector(_none_to_nan(goal_qpos) if goal_qpos is not None else [np.nan] * nq,
                  nq, 'goal qpos', allow_nan=True)
-    vf = (np.full(nv, np.nan) if goal_qvel is None or len(goal_qvel) == 0
+    vf = (np.full(nv, np.nan) if _is_empty(goal_qvel)
           else _vector(_none_to_nan(goal_qvel), nv, 'goal qvel', allow_nan=True))
     for what, q in (('initial', q0), ('goal', qf)):
         for j, adr in enumerate(model.joint_qposadr):
@@ -111,10 +181,7 @@ def make_task(model, *, terrain, initial_qpos, initial_qvel=None, goal_qpos=None
                                 f'{what} position of joint {model.joint_names_hinge[j]} is '
                                 f'{q[adr]:.4g}, outside its range [{lo:.4g}, {hi:.4g}]')
     _check_start_above_terrain(model, terrain, q0, v0)
-    try:
-        t_min, t_max = float(t_min), float(t_max)
-    except (TypeError, ValueError):
-        raise TaskError('invalid_horizon', 'horizon needs numeric min and max (seconds)')
+    t_min, t_max = _seconds(t_min), _seconds(t_max)
     if not (np.isfinite(t_min) and np.isfinite(t_max)) or t_min <= 0 or t_max < t_min:
         raise TaskError('invalid_horizon',
                         f'horizon bounds must satisfy 0 < min <= max, got [{t_min}, {t_max}]')
