@@ -141,6 +141,11 @@ SOLVER_SETTINGS = {
     'complementarity_weight_lambda': Setting(float, 1e-3, 1e6, 'weight of the integral of '
                                              '|lambda|~ in its cross-complementarity pair '
                                              '(17c): the pair is bounded by delta/(2 w)'),
+    'complementarity_weight_switch': Setting(float, 0.0, 1.0, 'delta_w > 0: the lambda weight '
+                                             'switches on late in the homotopy, w(delta) = '
+                                             'clip(delta_w/delta, 1, w); 0: constant w'),
+    'complementarity_node_slip': Setting(int, 0, 1, '1: also bound phi_n |lambda|~ pointwise '
+                                         'at both ends of each interval (node-wise (8))'),
     'row_scale_complementarity': Setting(float, 1e-6, 1e6, 'row scale of the relaxed '
                                          'complementarity rows (17c, 17f) in the l1 penalty'),
     'w_torque': Setting(float, 0.0, 1e6, 'weight of the cumulative squared joint torques'),
@@ -198,6 +203,8 @@ class SolverSettings:
     dilation_max: float = 1.0
     complementarity_average: int = 1
     complementarity_weight_lambda: float = 1.0
+    complementarity_weight_switch: float = 0.0
+    complementarity_node_slip: int = 0
     row_scale_complementarity: float = 1.0
     w_torque: float = 1.0
     w_time: float = 0.0
@@ -271,6 +278,11 @@ def _coerce(name, value, spec):
                                  f'{value!r}') from None
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f'solver setting {name} must be a number, got {value!r}')
+    if spec.type is not int and not isinstance(value, float):
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ValueError(f'solver setting {name} = {value!r:.40} is out of range') from None
     if spec.type is int:
         if isinstance(value, float) and not value.is_integer():
             raise ValueError(f'solver setting {name} must be an integer, got {value!r}')

@@ -59,6 +59,16 @@ ERROR_NAMES = {getattr(ErrorCode, n): n for n in dir(ErrorCode)
                if n.isupper() and isinstance(getattr(ErrorCode, n), int)}
 
 
+MESSAGE_LIMIT = 500
+
+
+def short(text, limit=MESSAGE_LIMIT):
+    """``text`` cut to ``limit`` characters: an error message stays readable (and a log line
+    short) whatever a client sent, e.g. a robot name of a megabyte."""
+    text = str(text)
+    return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
 def error_name(code):
     """``'UNKNOWN_ROBOT'`` for ``ErrorCode.UNKNOWN_ROBOT`` (an int or an ErrorCode message)."""
     value = code.value if isinstance(code, ErrorCode) else int(code)
@@ -93,9 +103,11 @@ def parse_scalar(text):
     where ``1e-5`` without a dot is a string, so numbers are parsed here first.)"""
     s = str(text).strip()
     try:
-        return int(s)
+        value = int(s)
     except ValueError:
         pass
+    else:   # an integer too large for a float reads as inf, which the core then rejects
+        return value if abs(value) < 2 ** 63 else float(s)
     try:
         return float(s)
     except ValueError:
@@ -149,29 +161,53 @@ def goal_to_task_dict(goal):
     }
 
 
+def _mapping(d, key):
+    value = d.get(key)
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ValueError(f'task {key} must be a mapping, got {short(repr(value), 60)}')
+    return value
+
+
 def goal_from_task_dict(d, request_id=''):
     """A ``GoalState`` from a task mapping (the YAML task-file format): ``None`` goal entries
-    become NaN (free), solver settings become string overrides."""
+    become NaN (free), solver settings become string overrides. A mapping that cannot be
+    written as a GoalState raises ValueError (validate it with ``task_from_dict`` first)."""
+    if not isinstance(d, dict):
+        raise ValueError('a task must be a mapping')
     goal = GoalState(request_id=request_id, robot=str(d.get('robot', '')))
-    terrain = dict(d.get('terrain') or {})
+    terrain = _mapping(d, 'terrain')
+    initial, target = _mapping(d, 'initial'), _mapping(d, 'goal')
+    horizon, solver = _mapping(d, 'horizon'), _mapping(d, 'solver')
+
+    def num(value, what):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f'task {what} must be a number, got {short(repr(value), 60)}')
+        try:
+            return float(value)
+        except OverflowError:
+            raise ValueError(f'task {what} is too large for a float') from None
+
+    def vec(values, what='vector'):
+        if values is None:
+            return []
+        if not isinstance(values, (list, tuple)):
+            raise ValueError(f'task {what} must be a list, got {short(repr(values), 60)}')
+        return [math.nan if v is None else num(v, what) for v in values]
+
     goal.terrain.type = str(terrain.get('type', terrain.get('kind', Terrain.FLAT)))
-    goal.terrain.amplitude = float(terrain.get('amplitude', 0.0))
-    goal.terrain.wavelength = float(terrain.get('wavelength', 1.0))
-    initial = d.get('initial') or {}
-    target = d.get('goal') or {}
-    horizon = d.get('horizon') or {}
+    goal.terrain.amplitude = num(terrain.get('amplitude', 0.0), 'terrain amplitude')
+    goal.terrain.wavelength = num(terrain.get('wavelength', 1.0), 'terrain wavelength')
 
-    def vec(values):
-        return [math.nan if v is None else float(v) for v in (values or [])]
-
-    goal.initial_qpos = vec(initial.get('qpos'))
-    goal.initial_qvel = vec(initial.get('qvel'))
-    goal.goal_qpos = vec(target.get('qpos'))
-    goal.goal_qvel = vec(target.get('qvel'))
-    goal.min_final_time = float(horizon.get('min', 0.0))
-    goal.max_final_time = float(horizon.get('max', 0.0))
+    goal.initial_qpos = vec(initial.get('qpos'), 'initial qpos')
+    goal.initial_qvel = vec(initial.get('qvel'), 'initial qvel')
+    goal.goal_qpos = vec(target.get('qpos'), 'goal qpos')
+    goal.goal_qvel = vec(target.get('qvel'), 'goal qvel')
+    goal.min_final_time = num(horizon.get('min', 0.0), 'horizon min')
+    goal.max_final_time = num(horizon.get('max', 0.0), 'horizon max')
     goal.solver_overrides = [KeyValue(key=str(k), value=_yaml_scalar(v))
-                             for k, v in (d.get('solver') or {}).items()]
+                             for k, v in solver.items()]
     return goal
 
 

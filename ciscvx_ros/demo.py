@@ -71,7 +71,6 @@ def run(args):
     import yaml
     from ciscvx_interfaces.action import PlanTrajectory
     from ciscvx_interfaces.msg import ErrorCode, TrackingState
-    from rclpy.action import ActionClient
     from rclpy.callback_groups import ReentrantCallbackGroup
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.parameter import Parameter
@@ -82,6 +81,7 @@ def run(args):
     from ciscvx_core.transcription.task import TaskError
 
     from . import convert, qos
+    from .action_client import SafeActionClient
     from .planner import PlannerNode, output_folder
     from .tracker import TrackerNode
 
@@ -145,8 +145,9 @@ def run(args):
 
         client.create_subscription(TrackingState, '/tracker/tracking', on_tracking,
                                    qos.TRACKING)
-        action = ActionClient(client, PlanTrajectory, '/planner/plan_trajectory',
-                              callback_group=ReentrantCallbackGroup())
+        # sent from this thread while `spinner` spins: see action_client.py
+        action = SafeActionClient(client, PlanTrajectory, '/planner/plan_trajectory',
+                                  callback_group=ReentrantCallbackGroup())
         if not action.wait_for_server(timeout_sec=30.0):
             print('demo: the planner action server did not appear', file=sys.stderr)
             return 1

@@ -65,6 +65,7 @@ class Job:
         self.aborted = False                 # stopped by node shutdown
         self.released = False                # goal_handle.execute() called
         self.canceled_in_queue = False
+        self.iteration = 0                   # last SCP iteration reported by the running solve
         self.done = threading.Event()
         self.result = None                   # PlanTrajectory.Result
         self.received = time.monotonic()
@@ -215,11 +216,15 @@ class PlannerNode(Node):
                 base = self._base_settings
             task, settings, model = task_from_dict(d, robot_model, base)
         except convert.OverrideError as exc:
-            return ErrorCode.INVALID_SOLVER_OVERRIDE, str(exc)
+            return ErrorCode.INVALID_SOLVER_OVERRIDE, convert.short(exc)
         except TaskError as exc:
-            return convert.task_error_code(exc.code), exc.message
-        except (ValueError, TypeError) as exc:
-            return ErrorCode.UNKNOWN, f'invalid goal: {exc}'
+            return convert.task_error_code(exc.code), convert.short(exc.message)
+        except (ValueError, TypeError, ArithmeticError) as exc:
+            return ErrorCode.UNKNOWN, convert.short(f'invalid goal: {exc}')
+        except Exception as exc:   # a validation bug must still answer the goal, and say so
+            self.get_logger().error(f'{convert.short(job.request_id, 80)}: validation raised '
+                                    f'{exc!r}\n{traceback.format_exc()}')
+            return ErrorCode.UNKNOWN, convert.short(f'cannot validate the goal: {exc!r}')
         limit = float(self._param('time_limit_s'))
         if limit > 0 and (settings.time_limit_s == 0 or limit < settings.time_limit_s):
             settings = settings.replace(time_limit_s=limit)
@@ -319,6 +324,7 @@ class PlannerNode(Node):
                  f'[{job.task.t_min:g}, {job.task.t_max:g}] s)')
 
         def feedback(rec):
+            job.iteration = int(rec.iteration)
             if job.goal_handle is None:
                 return
             try:
@@ -378,8 +384,8 @@ class PlannerNode(Node):
             job = Job(msg, 'topic')
             err = self._validate(job) or self._submit(job)
             if err:
-                self.get_logger().warning(f'goal {job.request_id} on ~/goal rejected: '
-                                          f'{convert.error_name(err[0])}: {err[1]}')
+                self.get_logger().warning(f'goal {convert.short(job.request_id, 80)} on ~/goal '
+                                          f'rejected: {convert.error_name(err[0])}: {err[1]}')
         except Exception as exc:
             self.get_logger().error(f'~/goal callback failed: {exc!r}')
 
@@ -396,7 +402,7 @@ class PlannerNode(Node):
                 self._jobs[bytes(goal_handle.goal_id.uuid)] = job
             err = self._validate(job) or self._submit(job)
             if err:
-                self.get_logger().warning(f'goal {job.request_id} rejected: '
+                self.get_logger().warning(f'goal {convert.short(job.request_id, 80)} rejected: '
                                           f'{convert.error_name(err[0])}: {err[1]}')
                 self._finish_unsolved(job, *err)
                 self._release(job)

@@ -39,24 +39,30 @@ def task_from_dict(d, load_model, base_settings=None):
     if not isinstance(d, dict):
         raise TaskError('invalid_task',
                         'a task must be a mapping with keys ' + ', '.join(TASK_KEYS))
-    unknown = sorted(set(d) - set(TASK_KEYS))
+    unknown = sorted(repr(k) if not isinstance(k, str) else k for k in set(d) - set(TASK_KEYS))
     if unknown:
         raise TaskError('invalid_task', f'unknown task key(s): {", ".join(unknown)}')
     robot = d.get('robot')
     if robot not in ROBOT_NAMES:
         raise TaskError('unknown_robot',
                         f'unknown robot {robot!r}; known: {", ".join(ROBOT_NAMES)}')
+    solver = d.get('solver')
+    if solver is not None and not isinstance(solver, dict):
+        raise TaskError('invalid_solver_override', 'solver must be a mapping of settings')
     try:
-        settings = SolverSettings.from_dict(d.get('solver') or {}, base=base_settings)
-    except (ValueError, TypeError) as exc:
+        settings = SolverSettings.from_dict(solver or {}, base=base_settings)
+    except (ValueError, TypeError, ArithmeticError) as exc:
         raise TaskError('invalid_solver_override', str(exc))
     model = load_model(robot, settings)
-    initial = d.get('initial') or {}
-    goal = d.get('goal') or {}
-    horizon = d.get('horizon') or {}
-    for what, section in (('initial', initial), ('goal', goal), ('horizon', horizon)):
-        if not isinstance(section, dict):
-            raise TaskError('invalid_task', f'{what} must be a mapping')
+    sections = {}
+    for what in ('initial', 'goal', 'horizon'):
+        section = d.get(what)
+        if section is None:
+            section = {}
+        if not isinstance(section, dict):    # `goal: 0`, `goal: []` are mistakes, not "no goal"
+            raise TaskError('invalid_task', f'{what} must be a mapping, got {section!r:.60}')
+        sections[what] = section
+    initial, goal, horizon = sections['initial'], sections['goal'], sections['horizon']
     if 'qpos' not in initial:
         raise TaskError('invalid_state', 'initial.qpos is required')
     task = make_task(model, terrain=terrain_dict(d.get('terrain')),
@@ -76,4 +82,6 @@ def load_task_file(path, load_model, base_settings=None):
         raise TaskError('invalid_task', f'cannot read task file {path}: {exc}')
     except yaml.YAMLError as exc:
         raise TaskError('invalid_task', f'task file {path} is not valid YAML: {exc}')
+    except RecursionError:
+        raise TaskError('invalid_task', f'task file {path} is nested too deeply') from None
     return task_from_dict(d, load_model, base_settings)

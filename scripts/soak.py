@@ -1,0 +1,447 @@
+#!/usr/bin/env python3
+"""Soak test of the planner (not in CI): many goals for a long time, from several clients.
+
+    .venv/bin/python scripts/soak.py --duration 240                 # planner in a subprocess
+    .venv/bin/python scripts/soak.py --duration 60 --planner inprocess
+
+Each client thread loops until the deadline, sending one of: a valid small goal (monopod, 5 nodes,
+a few SCP iterations), a malformed goal (from a fixed, seeded set of bad fields), a long goal that
+it cancels after a random delay, or a goal (valid or not) on the ``~/goal`` topic. Every action
+goal must be answered within ``--answer-timeout``; the answer is checked against what was sent:
+
+* answered: a result with an ErrorCode constant of the expected kind (a validation code for a
+  malformed goal; a solve outcome, BUSY or PREEMPTED for a valid one; CANCELED or an outcome for
+  a canceled one) and a plan never marked valid unless converged;
+* failed: no answer in time, the goal not accepted, an unexpected code or an invalid plan;
+* crashed: the planner died (its process exited, or it stopped answering ``get_robot_info``).
+
+RSS of the planner process is sampled every ``--sample-s`` seconds. A JSON report goes to
+``--report``. Traffic stays on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a private
+ROS_DOMAIN_ID). Every loop is bounded by the deadline and ``--max-goals``.
+"""
+import argparse
+import json
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+os.environ.setdefault('XLA_FLAGS', '--xla_cpu_enable_concurrency_optimized_scheduler=false')
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
+sys.path.insert(0, REPO)
+
+SOLVER = dict(nodes=5, substeps=4, verify_substeps=10, max_iterations=5)
+Q0 = []      # the monopod's standing pose (from the core, in main)
+
+
+def planner_args(policy, result_timeout, queue_size):
+    args = ['-p', 'robots:=[monopod]', '-p', 'preload_terrains:=[flat]',
+            '-p', f'goal_policy:={policy}', '-p', f'result_timeout_s:={float(result_timeout)}',
+            '-p', f'queue_size:={int(queue_size)}', '-p', 'time_limit_s:=30.0']
+    for k, v in SOLVER.items():
+        args += ['-p', f'solver.{k}:={v}']
+    return args
+
+
+class InProcessPlanner:
+    def __init__(self, policy, result_timeout, queue_size):
+        import rclpy
+        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.parameter import Parameter
+        from ciscvx_ros.planner import PlannerNode
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        overrides = [Parameter('robots', value=['monopod']),
+                     Parameter('preload_terrains', value=['flat']),
+                     Parameter('goal_policy', value=policy),
+                     Parameter('result_timeout_s', value=float(result_timeout)),
+                     Parameter('queue_size', value=int(queue_size)),
+                     Parameter('time_limit_s', value=30.0)]
+        overrides += [Parameter('solver.' + k, value=v) for k, v in SOLVER.items()]
+        self.node = PlannerNode(context=self.context, parameter_overrides=overrides)
+        self.executor = MultiThreadedExecutor(num_threads=int(queue_size) + 4,
+                                              context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = False
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+        self.pid = os.getpid()
+
+    def _spin(self):
+        while not self._stop and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def alive(self):
+        return self._thread.is_alive() and self.node._worker.is_alive()
+
+    def close(self):
+        self._stop = True
+        self._thread.join(10.0)
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown(timeout_sec=5.0)
+        if self.context.ok():
+            import rclpy
+            rclpy.shutdown(context=self.context)
+
+
+class SubprocessPlanner:
+    def __init__(self, policy, result_timeout, queue_size, log_path):
+        env = dict(os.environ, PYTHONPATH=REPO, PYTHONUNBUFFERED='1')
+        self.log = open(log_path, 'w')
+        self.proc = subprocess.Popen(
+            [sys.executable, '-m', 'ciscvx_ros.planner', '--ros-args',
+             *planner_args(policy, result_timeout, queue_size), '--log-level', 'warn'],
+            cwd=REPO, env=env, stdout=self.log, stderr=subprocess.STDOUT)
+        self.pid = self.proc.pid
+
+    def alive(self):
+        return self.proc.poll() is None
+
+    def close(self):
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(30.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10.0)
+        self.log.close()
+        return self.proc.returncode
+
+
+# ------------------------------------------------------------------------------------------------
+# goals
+# ------------------------------------------------------------------------------------------------
+def valid_goal(rng, request_id, **overrides):
+    from ciscvx_interfaces.msg import GoalState
+    from diagnostic_msgs.msg import KeyValue
+    g = GoalState(request_id=request_id, robot='monopod', min_final_time=0.5,
+                  max_final_time=rng.choice([0.8, 1.0, 1.2]))
+    g.terrain.type = 'flat'
+    g.initial_qpos = list(Q0)
+    g.goal_qpos = [Q0[0] + rng.uniform(0.05, 0.3), math.nan, math.nan, math.nan]
+    overrides.setdefault('max_iterations', rng.randint(1, 5))
+    overrides.setdefault('seed', rng.randint(0, 1000))
+    g.solver_overrides = [KeyValue(key=k, value=str(v)) for k, v in overrides.items()]
+    return g
+
+
+def malformed_goal(rng, request_id):
+    from diagnostic_msgs.msg import KeyValue
+    g = valid_goal(rng, request_id)
+    kind = rng.randrange(10)
+    if kind == 0:
+        g.robot = rng.choice(['hexapod', '', 'Monopod', 'x' * rng.randint(1, 2000)])
+    elif kind == 1:
+        g.terrain.type = rng.choice(['lava', 'sinus', '???'])
+    elif kind == 2:
+        g.initial_qpos = [0.0] * rng.choice([0, 1, 3, 5, 1000])
+    elif kind == 3:
+        g.initial_qpos = [Q0[0], rng.choice([math.inf, -math.inf, math.nan]), Q0[2], Q0[3]]
+    elif kind == 4:
+        g.goal_qpos = [0.0, math.nan, math.nan, rng.choice([3.0, -7.0, 1e9])]
+    elif kind == 5:
+        g.min_final_time, g.max_final_time = rng.choice([(0.0, 1.0), (1.0, 0.5), (-1.0, -2.0),
+                                                         (math.nan, 1.0), (0.5, math.inf)])
+    elif kind == 6:
+        g.solver_overrides = [KeyValue(key=rng.choice(['speed', '', 'nodes ']),
+                                       value=rng.choice(['1', 'x', 'nan']))] * 2
+    elif kind == 7:
+        g.solver_overrides = [KeyValue(key=rng.choice(['nodes', 'w_px', 'alpha']),
+                                       value=rng.choice(['0', '-1', '1e999', '9' * 300, 'x']))]
+    elif kind == 8:
+        g.initial_qvel = [0.0] * rng.choice([1, 7])
+    else:
+        g.initial_qpos = [Q0[0], Q0[1] - rng.uniform(0.01, 5.0), Q0[2], Q0[3]]   # underground
+    return g
+
+
+# ------------------------------------------------------------------------------------------------
+# the run
+# ------------------------------------------------------------------------------------------------
+class Tally:
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.counts = dict(sent=0, answered=0, failed=0, topic=0, client_errors=0)
+        self.by_kind = {}
+        self.codes = {}
+        self.failures = []
+
+    def add(self, kind, ok, code=None, why=''):
+        from ciscvx_ros import convert
+        with self.lock:
+            k = self.by_kind.setdefault(kind, dict(sent=0, answered=0, failed=0))
+            self.counts['sent'] += 1
+            k['sent'] += 1
+            key = 'answered' if ok else 'failed'
+            self.counts[key] += 1
+            k[key] += 1
+            if code is not None:
+                name = convert.error_name(code)
+                self.codes[name] = self.codes.get(name, 0) + 1
+            if not ok and len(self.failures) < 50:
+                self.failures.append(f'{kind}: {why}')
+
+
+def check_answer(kind, res, expected):
+    """(ok, code, why) of one action result."""
+    from ciscvx_interfaces.msg import ErrorCode, Plan
+    from ciscvx_ros import convert
+    r = res.result
+    code = r.error_code.value
+    if code not in convert.ERROR_NAMES:
+        return False, None, f'unknown error code {code}'
+    if code not in expected:
+        return False, code, f'{convert.error_name(code)} for a {kind} goal: {r.error_msg[:200]}'
+    if code != ErrorCode.NONE and not r.error_msg:
+        return False, code, 'no error message'
+    p = r.plan
+    if p.valid != (p.status == Plan.STATUS_CONVERGED and code == ErrorCode.NONE):
+        return False, code, f'plan valid={p.valid} with status {p.status_text}'
+    return True, code, ''
+
+
+def client_loop(k, args, deadline, tally, stop, budget):
+    from ciscvx_interfaces.msg import ErrorCode
+    from ciscvx_ros import convert
+    rng = random.Random(args.seed * 1000 + k)
+    client, pub = args.endpoints[k]     # made in the main thread (see main)
+    validation = {ErrorCode.UNKNOWN_ROBOT, ErrorCode.UNKNOWN_TERRAIN, ErrorCode.INVALID_STATE,
+                  ErrorCode.GOAL_OUTSIDE_LIMITS, ErrorCode.INVALID_HORIZON,
+                  ErrorCode.INVALID_SOLVER_OVERRIDE}
+    outcomes = {code for _, code in convert.SOLVE_OUTCOMES.values()} | {
+        ErrorCode.BUSY, ErrorCode.PREEMPTED}
+    if not client.wait_for_server(timeout_sec=60.0):
+        tally.add('connect', False, why=f'client {k}: no action server')
+        return
+    n = 0
+    while time.monotonic() < deadline and not stop.is_set():
+        with tally.lock:
+            if budget[0] <= 0:
+                break
+            budget[0] -= 1
+        n += 1
+        try:
+            one_goal(k, n, rng, args, client, pub, tally, validation, outcomes)
+        except Exception as exc:   # a client-side error is counted, not a planner failure
+            with tally.lock:
+                tally.counts['client_errors'] += 1
+                if len(tally.failures) < 50:
+                    tally.failures.append(f'client {k}: {exc!r}')
+            time.sleep(0.1)
+
+
+def one_goal(k, n, rng, args, client, pub, tally, validation, outcomes):
+    from ciscvx_interfaces.action import PlanTrajectory
+    from ciscvx_interfaces.msg import ErrorCode
+    ros = args.ros
+    rid = f'c{k}-{n}'
+    roll = rng.random()
+    if roll < 0.10:                      # topic goal: no answer to check
+        pub.publish(valid_goal(rng, rid) if rng.random() < 0.5 else malformed_goal(rng, rid))
+        with tally.lock:
+            tally.counts['topic'] += 1
+        time.sleep(rng.uniform(0.0, 0.2))
+        return
+    if roll < 0.50:
+        kind, goal, expected = 'valid', valid_goal(rng, rid), outcomes
+    elif roll < 0.85:
+        kind, goal, expected = 'malformed', malformed_goal(rng, rid), validation
+    else:
+        kind = 'cancel'
+        goal = valid_goal(rng, rid, max_iterations=100000, eps_px=0.0, eps_ep=0.0,
+                          delta_min=1e-9, time_limit_s=20.0)
+        expected = outcomes | {ErrorCode.CANCELED}
+    fut = client.send_goal_async(PlanTrajectory.Goal(goal=goal))
+    if not ros.wait(fut.done, 30.0) or fut.result() is None or not fut.result().accepted:
+        tally.add(kind, False, why=f'{rid}: goal not accepted in 30 s')
+        return
+    handle = fut.result()
+    res_fut = handle.get_result_async()
+    if kind == 'cancel':
+        time.sleep(rng.uniform(0.05, 0.6))
+        handle.cancel_goal_async()
+    if not ros.wait(res_fut.done, args.answer_timeout):
+        tally.add(kind, False, why=f'{rid}: no result in {args.answer_timeout:g} s')
+        return
+    ok, code, why = check_answer(kind, res_fut.result(), expected)
+    tally.add(kind, ok, code, f'{rid}: {why}')
+
+
+class Ros:
+    """A context + executor in a thread for the soak's client nodes."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.executors import MultiThreadedExecutor
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
+        self.nodes = []
+        self._stop = False
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def node(self, name):
+        n = self.rclpy.create_node(name, context=self.context)
+        self.nodes.append(n)
+        self.executor.add_node(n)
+        return n
+
+    @staticmethod
+    def wait(predicate, timeout):
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        return predicate()
+
+    def close(self):
+        self._stop = True
+        self._thread.join(10.0)
+        for n in self.nodes:
+            self.executor.remove_node(n)
+            n.destroy_node()
+        self.executor.shutdown(timeout_sec=5.0)
+        if self.context.ok():
+            self.rclpy.shutdown(context=self.context)
+
+
+def health(ros, node, timeout=10.0):
+    from ciscvx_interfaces.srv import GetRobotInfo
+    if not hasattr(health, 'clients'):
+        health.clients = {}
+    cli = health.clients.get(id(node))
+    if cli is None:
+        cli = node.create_client(GetRobotInfo, '/planner/get_robot_info')
+        health.clients[id(node)] = cli
+    if not cli.wait_for_service(timeout_sec=timeout):
+        return False
+    fut = cli.call_async(GetRobotInfo.Request(robot='monopod'))
+    return ros.wait(fut.done, timeout) and fut.result() is not None and fut.result().success
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('--duration', type=float, default=240.0, help='seconds of traffic')
+    p.add_argument('--planner', choices=('subprocess', 'inprocess'), default='subprocess')
+    p.add_argument('--clients', type=int, default=3)
+    p.add_argument('--policy', choices=('reject', 'queue', 'preempt'), default='queue')
+    p.add_argument('--queue-size', type=int, default=8)
+    p.add_argument('--result-timeout', type=float, default=3600.0,
+                   help='planner result_timeout_s (results are kept that long after a goal)')
+    p.add_argument('--answer-timeout', type=float, default=120.0)
+    p.add_argument('--max-goals', type=int, default=200000)
+    p.add_argument('--sample-s', type=float, default=10.0)
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--report', default=os.path.join(REPO, 'out', 'soak', 'report.json'))
+    args = p.parse_args(argv)
+    import psutil
+    from ciscvx_core.pipeline import robot_model
+    Q0[:] = [float(v) for v in robot_model('monopod').default_qpos]
+    os.makedirs(os.path.dirname(os.path.abspath(args.report)), exist_ok=True)
+    t_start = time.monotonic()
+    if args.planner == 'subprocess':
+        planner = SubprocessPlanner(args.policy, args.result_timeout, args.queue_size,
+                                    os.path.splitext(args.report)[0] + '.planner.log')
+    else:
+        planner = InProcessPlanner(args.policy, args.result_timeout, args.queue_size)
+    ros = Ros()
+    args.ros = ros
+    # Clients and publishers are made here, before any thread uses them: the first use of a
+    # message type imports its type support, and doing that from several threads at once
+    # raced in rosidl_generator_py here ("Object of type 'NoneType' is not an instance of
+    # 'capsule'" from send_goal_async). Goals are sent from the client threads while the
+    # executor spins, hence SafeActionClient (see ciscvx_ros/action_client.py).
+    from ciscvx_interfaces.action import PlanTrajectory
+    from ciscvx_interfaces.msg import GoalState
+    from ciscvx_ros import qos
+    from ciscvx_ros.action_client import SafeActionClient
+    args.endpoints = []
+    for k in range(args.clients):
+        node = ros.node(f'soak_client_{k}')
+        args.endpoints.append((SafeActionClient(node, PlanTrajectory,
+                                                '/planner/plan_trajectory'),
+                               node.create_publisher(GoalState, '/planner/goal', qos.GOAL)))
+    PlanTrajectory.Goal(goal=malformed_goal(random.Random(0), 'warm-up'))
+    watch = ros.node('soak_watch')
+    crashed, crash_reason = False, ''
+    if not health(ros, watch, timeout=180.0):
+        crashed, crash_reason = True, 'planner never became ready'
+    t_ready = time.monotonic()
+    proc = psutil.Process(planner.pid)
+    samples = []
+    tally, stop, budget = Tally(), threading.Event(), [args.max_goals]
+    deadline = time.monotonic() + args.duration
+    threads = [threading.Thread(target=client_loop, args=(k, args, deadline, tally, stop, budget),
+                                daemon=True) for k in range(args.clients)] if not crashed else []
+    for t in threads:
+        t.start()
+    next_sample = time.monotonic()
+    while any(t.is_alive() for t in threads):
+        now = time.monotonic()
+        if now >= next_sample:
+            try:
+                rss = proc.memory_info().rss / 2 ** 20
+            except psutil.Error:
+                rss = float('nan')
+            with tally.lock:
+                counts = dict(tally.counts)
+            samples.append(dict(t=round(now - t_ready, 1), rss_mib=round(rss, 1), **counts))
+            print(f'[soak] t={now - t_ready:6.0f} s rss={rss:7.1f} MiB ' +
+                  ' '.join(f'{k}={v}' for k, v in counts.items()), flush=True)
+            next_sample = now + args.sample_s
+            if not planner.alive() or not health(ros, watch):
+                crashed, crash_reason = True, ('planner process exited' if not planner.alive()
+                                               else 'planner stopped answering get_robot_info')
+                stop.set()
+                break
+        time.sleep(0.2)
+    for t in threads:
+        t.join(args.answer_timeout + 30.0)
+    if not crashed and not (planner.alive() and health(ros, watch)):
+        crashed, crash_reason = True, 'planner dead at the end'
+    try:
+        samples.append(dict(t=round(time.monotonic() - t_ready, 1),
+                            rss_mib=round(proc.memory_info().rss / 2 ** 20, 1), **tally.counts))
+    except psutil.Error:
+        pass
+    for client, _ in args.endpoints:
+        client.destroy()
+    ros.close()
+    rc = planner.close()
+    rss = [s['rss_mib'] for s in samples if not math.isnan(s['rss_mib'])]
+    report = dict(
+        duration_s=round(time.monotonic() - t_ready, 1), startup_s=round(t_ready - t_start, 1),
+        planner=args.planner, policy=args.policy, clients=args.clients,
+        result_timeout_s=args.result_timeout, counts=tally.counts, by_kind=tally.by_kind,
+        codes=tally.codes, crashed=int(crashed), crash_reason=crash_reason,
+        planner_exit_code=rc, failures=tally.failures,
+        rss_mib=dict(start=rss[0] if rss else None, end=rss[-1] if rss else None,
+                     max=max(rss) if rss else None), samples=samples)
+    with open(args.report, 'w') as f:
+        json.dump(report, f, indent=1)
+    c = tally.counts
+    print(f'[soak] {report["duration_s"]:.0f} s, {c["sent"]} action goals + {c["topic"]} topic '
+          f'goals: answered {c["answered"]}, failed {c["failed"]}, crashed {int(crashed)}'
+          f'{" (" + crash_reason + ")" if crashed else ""}; planner RSS start '
+          f'{report["rss_mib"]["start"]} / end {report["rss_mib"]["end"]} / max '
+          f'{report["rss_mib"]["max"]} MiB; by kind {tally.by_kind}; report {args.report}')
+    for line in tally.failures[:10]:
+        print('[soak] failure:', line)
+    return 0 if c['failed'] == 0 and not crashed else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
