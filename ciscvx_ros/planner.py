@@ -25,21 +25,18 @@ import threading
 import time
 import traceback
 
-import rclpy
 from ciscvx_interfaces.action import PlanTrajectory
 from ciscvx_interfaces.msg import ErrorCode, GoalState, Plan
 from ciscvx_interfaces.srv import GetRobotInfo
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterUninitializedException)
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.logging import get_logger
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
 from . import convert, params, qos
+from .spin import spin_node
 
 GOAL_POLICIES = ('reject', 'queue', 'preempt')
 
@@ -533,29 +530,8 @@ class PlannerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = executor = None
-    try:
-        try:
-            node = PlannerNode()
-        except (ValueError, InvalidParameterTypeException,
-                InvalidParameterValueException) as exc:   # bad parameters: say which
-            get_logger('planner').fatal(f'cannot start: {exc}')
-            return 1
-        threads = int(node.get_parameter('queue_size').value) + 4
-        executor = MultiThreadedExecutor(num_threads=threads)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            if executor is not None:
-                executor.remove_node(node)
-            node.destroy_node()
-        if executor is not None:
-            executor.shutdown(timeout_sec=5.0)
-        rclpy.try_shutdown()
+    return spin_node(PlannerNode, 'planner',
+                     lambda node: int(node.get_parameter('queue_size').value) + 4, args)
 
 
 if __name__ == '__main__':

@@ -23,19 +23,15 @@ import traceback  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-import rclpy  # noqa: E402
 from ciscvx_interfaces.msg import Plan, TrackingState  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.callback_groups import ReentrantCallbackGroup  # noqa: E402
-from rclpy.exceptions import (InvalidParameterTypeException,  # noqa: E402
-                              InvalidParameterValueException)
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor  # noqa: E402
-from rclpy.logging import get_logger  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from . import convert, params, qos  # noqa: E402
 from .convert import PlanError  # noqa: E402
+from .spin import spin_node  # noqa: E402
 
 MODES = ('feedforward', 'pd')
 _DIVERGENCE_WARNINGS = ('mjWARN_BADQACC', 'mjWARN_BADQPOS', 'mjWARN_BADQVEL', 'mjWARN_BADCTRL')
@@ -575,28 +571,7 @@ class TrackerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = executor = None
-    try:
-        try:
-            node = TrackerNode()
-        except (ValueError, InvalidParameterTypeException,
-                InvalidParameterValueException) as exc:   # bad parameters: say which
-            get_logger('tracker').fatal(f'cannot start: {exc}')
-            return 1
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            if executor is not None:
-                executor.remove_node(node)
-            node.destroy_node()
-        if executor is not None:
-            executor.shutdown(timeout_sec=5.0)
-        rclpy.try_shutdown()
+    return spin_node(TrackerNode, 'tracker', lambda node: 2, args)
 
 
 if __name__ == '__main__':

@@ -12,7 +12,7 @@ from ciscvx_interfaces.action import PlanTrajectory
 from ciscvx_interfaces.msg import ErrorCode, GoalState, Plan
 from ciscvx_interfaces.srv import GetRobotInfo
 from diagnostic_msgs.msg import KeyValue
-from rclpy.action import ActionClient
+from ciscvx_ros.action_client import SafeActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
@@ -53,8 +53,8 @@ class Client:
     def __init__(self, ros, name='client'):
         self.ros = ros
         self.node = ros.node(name)
-        self.action = ActionClient(self.node, PlanTrajectory, '/planner/plan_trajectory',
-                                   callback_group=ReentrantCallbackGroup())
+        self.action = SafeActionClient(self.node, PlanTrajectory, '/planner/plan_trajectory',
+                                       callback_group=ReentrantCallbackGroup())
         self.info = self.node.create_client(GetRobotInfo, '/planner/get_robot_info',
                                             callback_group=ReentrantCallbackGroup())
         assert self.action.wait_for_server(timeout_sec=10.0)

@@ -127,23 +127,7 @@ class RecordingPlanner:
         return ros.add(cls._cls(context=ros.context, parameter_overrides=overrides))
 
 
-class SafeClient(Client):
-    """test_planner_node's Client with a :class:`SafeActionClient`: goals are sent from the
-    test's threads while the harness executor spins (rclpy 7.1.6 can drop the response)."""
-
-    def __init__(self, ros, name='client'):     # Client.__init__ with the other class
-        from ciscvx_interfaces.action import PlanTrajectory
-        from ciscvx_interfaces.srv import GetRobotInfo
-        from rclpy.callback_groups import ReentrantCallbackGroup
-        from ciscvx_ros.action_client import SafeActionClient
-        self.ros = ros
-        self.node = ros.node(name)
-        self.action = SafeActionClient(self.node, PlanTrajectory, '/planner/plan_trajectory',
-                                       callback_group=ReentrantCallbackGroup())
-        self.info = self.node.create_client(GetRobotInfo, '/planner/get_robot_info',
-                                            callback_group=ReentrantCallbackGroup())
-        assert self.action.wait_for_server(timeout_sec=10.0)
-        assert self.info.wait_for_service(timeout_sec=10.0)
+SafeClient = Client   # test_planner_node's Client already uses SafeActionClient
 
 
 @pytest.fixture
