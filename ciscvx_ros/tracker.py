@@ -33,7 +33,7 @@ from . import convert, params, qos  # noqa: E402
 from .convert import PlanError  # noqa: E402
 from .spin import spin_node  # noqa: E402
 
-MODES = ('feedforward', 'pd')
+MODES = ('feedforward', 'pd', 'predictive_sampling')
 _DIVERGENCE_WARNINGS = ('mjWARN_BADQACC', 'mjWARN_BADQPOS', 'mjWARN_BADQVEL', 'mjWARN_BADCTRL')
 
 
@@ -58,7 +58,7 @@ class ReplaySim:
     :meth:`errors` gives the tracking errors at the current time.
     """
 
-    def __init__(self, model, plan, mode='pd', kp=100.0, kd=5.0):
+    def __init__(self, model, plan, mode='pd', kp=100.0, kd=5.0, sampler=None):
         if mode not in MODES:
             raise ValueError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
         self.model, self.plan, self.mode = model, plan, mode
@@ -111,6 +111,14 @@ class ReplaySim:
         self.torque_cost = 0.0
         self.max_errors = dict(root_position=0.0, root_pitch=0.0, joint=0.0)
         self._sq_joint, self._n_joint = 0.0, 0
+        self.ps = self._ps_u = None
+        if mode == 'predictive_sampling':
+            # closed-loop tracking by predictive sampling on MuJoCo rollouts (ROS-free policy in
+            # ciscvx_core.experiments); replans every `frame_skip` physics steps
+            from ciscvx_core.experiments.predictive_sampling import PlanTracker, SamplerConfig
+            ref = dict(t=self.t, qpos=self.qpos, qvel=self.qvel, ctrl=self.ctrl,
+                       tau=self.ctrl * self.gear)
+            self.ps = PlanTracker(m, ref, config=sampler or SamplerConfig(frame_skip=5))
 
     # ---------------------------------------------------------------- set-up helpers
     def _root_joints(self):
@@ -162,6 +170,10 @@ class ReplaySim:
 
     # ---------------------------------------------------------------- stepping
     def control(self):
+        if self.ps is not None:
+            if self._ps_u is None or self.step_index % self.ps.sampler.config.frame_skip == 0:
+                self._ps_u = np.asarray(self.ps.control_from_data(self.data), dtype=float)
+            return np.clip(self._ps_u, self.ctrl_lo, self.ctrl_hi)
         q_ref, v_ref, u_ff = self.reference(self.data.time)
         u = np.array(u_ff, dtype=float)
         if self.mode == 'pd':
@@ -320,8 +332,18 @@ class TrackerNode(Node):
         super().__init__(node_name, **kwargs)
         params.declare(self, 'plan_topic', '/planner/plan', 'Plan topic to replay',
                        read_only=True)
-        params.declare(self, 'mode', 'pd', 'feed-forward planned ctrl only, or with joint-space '
-                       'PD on the planned states', choices=MODES)
+        params.declare(self, 'mode', 'pd', 'feed-forward planned ctrl only, with joint-space '
+                       'PD on the planned states, or predictive-sampling tracking of the plan '
+                       '(MuJoCo rollouts)', choices=MODES)
+        params.declare(self, 'ps_samples', 64, 'predictive sampling: rollouts per replanning',
+                       lo=1, hi=4096)
+        params.declare(self, 'ps_horizon_s', 0.5, 'predictive sampling: horizon, s', lo=0.01,
+                       hi=10.0)
+        params.declare(self, 'ps_knots', 4, 'predictive sampling: spline knots', lo=1, hi=64)
+        params.declare(self, 'ps_noise', 0.3, 'predictive sampling: knot noise (fraction of '
+                       'the half control range)', lo=0.0, hi=10.0)
+        params.declare(self, 'ps_frame_skip', 5, 'predictive sampling: physics steps per '
+                       'replanning', lo=1, hi=1000)
         params.declare(self, 'kp', 100.0, 'PD stiffness, N m / rad (joint space)', lo=0.0,
                        hi=1e6)
         params.declare(self, 'kd', 5.0, 'PD damping, N m s / rad (joint space)', lo=0.0, hi=1e5)
@@ -370,6 +392,16 @@ class TrackerNode(Node):
 
     def _param(self, name):
         return self.get_parameter(name).value
+
+    def _sampler_config(self):
+        if self._param('mode') != 'predictive_sampling':
+            return None
+        from ciscvx_core.experiments.predictive_sampling import SamplerConfig
+        return SamplerConfig(n_samples=int(self._param('ps_samples')),
+                             horizon_s=float(self._param('ps_horizon_s')),
+                             n_knots=int(self._param('ps_knots')),
+                             noise=float(self._param('ps_noise')),
+                             frame_skip=int(self._param('ps_frame_skip')))
 
     def _on_plan(self, plan):
         with self._cond:
@@ -428,7 +460,7 @@ class TrackerNode(Node):
             path = resolve_mjcf(arrays)
             model = self._model(path)
             sim = ReplaySim(model, arrays, self._param('mode'), self._param('kp'),
-                            self._param('kd'))
+                            self._param('kd'), sampler=self._sampler_config())
         except PlanError as exc:
             return self._reject(plan, str(exc))
         except Exception as exc:   # MJCF that does not load, etc.

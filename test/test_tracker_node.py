@@ -97,6 +97,22 @@ def test_replays_a_plan_and_publishes_until_done(ros):
         last.cumulative_torque_cost)
 
 
+def test_predictive_sampling_mode_tracks_the_plan(ros):
+    """Predictive-sampling tracking (MuJoCo rollouts scored against the plan) holds the standing
+    pose that feed-forward alone lets buckle."""
+    rig = Rig(ros, mode='feedforward')
+    rig.send(standing_plan('ff', duration=0.3))
+    ff = rig.final('ff')
+    rig.tracker.set_parameters([Parameter('mode', value='predictive_sampling'),
+                                Parameter('ps_samples', value=16),
+                                Parameter('ps_horizon_s', value=0.1)])
+    rig.send(standing_plan('ps', duration=0.3))
+    ps = rig.final('ps', timeout=60.0)
+    assert ps.status == TrackingState.STATUS_DONE and ps.mode == 'predictive_sampling'
+    assert ps.joint_position_error_max < 0.5 * ff.joint_position_error_max
+    assert ps.root_position_error < 0.05
+
+
 def test_pd_tracks_better_than_feedforward(ros):
     """With zero feed-forward the knee buckles; PD on the planned states holds the pose."""
     rig = Rig(ros, mode='feedforward')
