@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from .. import dynamics as dyn
 from ..dynamics.integrator import interval_sensitivities, rk4_foh, rk4_foh_trajectory
 from . import nodes
-from .augmented import AugmentedLayout, augmented_rhs
+from .augmented import N_CC, AugmentedLayout, augmented_rhs, interval_integrands
 
 
 @dataclass(frozen=True)
@@ -33,8 +33,8 @@ def _bind(model, kind, sc, params):
     return terrain, replace(sc, t_nominal=params['t_nominal'])
 
 
-def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, params, Xm, Xp, U, S,
-                  Phi, Gam, delta):
+def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, lambda_switch,
+                  node_slip, params, Xm, Xp, U, S, Phi, Gam, delta):
     """Values and Jacobians of every nonconvex constraint of (17) at one iterate.
 
     The math is written for one interval / one node (``augmented.py``, ``nodes.py``) and vmapped
@@ -43,7 +43,8 @@ def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, params, 
     ``Phi (N, nc, 2)``, ``Gam (N, nc)``; ``delta`` scalar. Returns ``{'<group>/value': (K, r),
     '<group>/<term>': (K, r, w)}`` for the groups of ``problem.py``. ``cc_average``: the
     integral cross-complementarity compares interval averages (see ``nodes.psi``);
-    ``weight_lambda`` weights its ∫|λ|~ argument.
+    ``weight_lambda`` weights its ∫|λ|~ argument (switched on late in the homotopy when
+    ``lambda_switch`` > 0, see ``nodes.psi``).
     """
     terrain, sc = _bind(model, kind, sc, params)
     nq, nx, nc = model.nq, model.nx, model.n_contacts
@@ -76,13 +77,28 @@ def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, params, 
 
     def psi(y_next, y_start, s):
         scale = sc.t_nominal / s if cc_average else 1.0
-        return nodes.psi(nc, y_next, y_start, delta, scale, weight_lambda)
+        return nodes.psi(nc, y_next, y_start, delta, scale, weight_lambda, lambda_switch)
 
     yn, ys = Xm[1:, aug.cc], Xp[:-1, aug.cc]
     jpsi = jax.vmap(jax.jacfwd(psi, argnums=(0, 1, 2)))(yn, ys, S)
     out['psi/value'] = jax.vmap(psi)(yn, ys, S)
     out['psi/0'], out['psi/1'] = jpsi[0], jpsi[1]
     out['psi/2'] = jpsi[2][..., None]
+
+    if node_slip:
+        nu = U.shape[-1]
+        w = nodes.lambda_weight(delta, weight_lambda, lambda_switch)
+
+        def slip(xs, u01, xe):
+            u = u01.reshape(2, nu)
+            c0 = interval_integrands(model, terrain, sc, xs, u[0])[:N_CC * nc]
+            c1 = interval_integrands(model, terrain, sc, xe, u[1])[:N_CC * nc]
+            return nodes.node_slip(c0, c1, delta, w)
+
+        xs_, u01_, xe_ = Xp[:-1, :nx], U.reshape(U.shape[0], 2 * nu), Xm[1:, :nx]
+        jsl = jax.vmap(jax.jacfwd(slip, argnums=(0, 1, 2)))(xs_, u01_, xe_)
+        out['slip/value'] = jax.vmap(slip)(xs_, u01_, xe_)
+        out['slip/0'], out['slip/1'], out['slip/2'] = jsl
 
     def goal_fn(x):
         return nodes.goal_residual(model, x, params['goal_q'], params['mask_q'],
@@ -193,17 +209,19 @@ def link_segment_points(model):
 
 
 def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True,
-                weight_lambda=1.0):
+                weight_lambda=1.0, lambda_switch=0.0, node_slip=False):
     """The jitted kernels for this structure, built once per process (thread-safe)."""
     key = (id(model), kind, sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, int(substeps),
-           int(verify_substeps), bool(cc_average), float(weight_lambda))
+           int(verify_substeps), bool(cc_average), float(weight_lambda), float(lambda_switch),
+           bool(node_slip))
     with _LOCK:
         k = _CACHE.get(key)
         if k is None:
             args = (model, kind, sc)
             k = Kernels(
                 linearize=jax.jit(partial(linearize_all, *args, int(substeps),
-                                          bool(cc_average), float(weight_lambda))),
+                                          bool(cc_average), float(weight_lambda),
+                                          float(lambda_switch), bool(node_slip))),
                 aux_increments=jax.jit(partial(aux_increments, *args, int(substeps))),
                 dense=jax.jit(partial(dense, *args, int(substeps))),
                 dense_verify=jax.jit(partial(dense, *args, int(verify_substeps))),

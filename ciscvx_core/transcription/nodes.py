@@ -53,7 +53,7 @@ def theta(model, terrain, sc, x_minus, v_plus, Phi, Gam, delta):
     return rows.reshape(-1)
 
 
-def psi(nc, y_next_minus, y_plus, delta, scale=1.0, weight_lambda=1.0):
+def psi(nc, y_next_minus, y_plus, delta, scale=1.0, weight_lambda=1.0, lambda_switch=0.0):
     """Relaxed integral cross-complementarity Ψ^δ ≤ 0 over one interval, ``(3 nc,)``.
 
     ``y_next_minus, y_plus (5 nc,)`` are the cross-complementarity states at the end and start of
@@ -66,14 +66,40 @@ def psi(nc, y_next_minus, y_plus, delta, scale=1.0, weight_lambda=1.0):
     constraint (``problem.py``). ``weight_lambda`` multiplies the ∫|λ|~ argument (any positive
     weight keeps Proposition 1): the pair's bound becomes ∫φⁿ·∫|λ|~ ≤ δ/(2 w). The smooth abs
     is ≈ λ²/(2h) for |λ| < h, so w > 1 tightens the slip of a loaded foot by √w without
-    sharpening the kink that the RK substeps would have to resolve.
+    sharpening the kink that the RK substeps would have to resolve. ``lambda_switch`` δ_w > 0
+    makes the weight switch on late in the homotopy, w(δ) = clip(δ_w/δ, 1, weight_lambda), with
+    the traced δ (no recompile per δ): the early iterates see w = 1.
     """
     d = ((y_next_minus - y_plus) * scale).reshape(nc, N_CC)
-    d = d.at[:, CC_LAMBDA].multiply(weight_lambda)
+    d = d.at[:, CC_LAMBDA].multiply(lambda_weight(delta, weight_lambda, lambda_switch))
     rows = jnp.stack([dyn.fischer_burmeister(d[:, CC_PHI], d[:, CC_SD], delta),
                       dyn.fischer_burmeister(d[:, CC_PHI], d[:, CC_LAMBDA], delta),
                       dyn.fischer_burmeister(d[:, CC_GAMMA], d[:, CC_RHO], delta)], axis=-1)
     return rows.reshape(-1)
+
+
+def node_slip(cc_start, cc_end, delta, weight=1.0):
+    """Node-wise (φⁿ, |λ|~) pairs at the two ends of one interval, ``(2 nc,)``, contact-major.
+
+    ``cc_start, cc_end (5 nc,)`` are the cross-complementarity integrands (``augmented.py``) at
+    the interval's start (x⁺ of its first node, u₀) and end (x⁻ of its last node, u₁). The
+    pointwise (8) holds there as well; the integral pair (17c) only bounds the interval averages,
+    so the tangential velocity of a loaded foot right after a node (a small impulse) or right
+    before one is otherwise free. Rows per contact: FB^δ(φⁿ/F̄, w |λ|~) at the start, at the end.
+    """
+    a = cc_start.reshape(-1, N_CC)
+    b = cc_end.reshape(-1, N_CC)
+    rows = jnp.stack([dyn.fischer_burmeister(a[:, CC_PHI], weight * a[:, CC_LAMBDA], delta),
+                      dyn.fischer_burmeister(b[:, CC_PHI], weight * b[:, CC_LAMBDA], delta)],
+                     axis=-1)
+    return rows.reshape(-1)
+
+
+def lambda_weight(delta, weight_lambda=1.0, lambda_switch=0.0):
+    """The weight of |λ|~ in its complementarity pairs: constant, or ``clip(δ_w/δ, 1, w)``."""
+    if lambda_switch > 0.0:
+        return jnp.clip(lambda_switch / delta, 1.0, max(float(weight_lambda), 1.0))
+    return weight_lambda
 
 
 def goal_residual(model, x, goal_q, mask_q, goal_v, mask_v):

@@ -123,6 +123,11 @@ class CitoProblem:
         groups.append(LinearizedInequality('psi', N - 1, 3 * nc,
                                            (iXm[1:, aug.cc], iXp[:-1, aug.cc], iS[:, None]),
                                            row_scale=settings.row_scale_complementarity))
+        if settings.complementarity_node_slip:
+            # node-wise (φⁿ, |λ|~) at both ends of each interval (opt-in, ``nodes.node_slip``)
+            groups.append(LinearizedInequality(
+                'slip', N - 1, 2 * nc, (iXp[:-1, :nx], iU.reshape(N - 1, 2 * nu), iXm[1:, :nx]),
+                row_scale=settings.row_scale_complementarity))
         eye = np.eye(ncc)
         groups.append(LinearInequality(
             'cc_nonneg', N - 1, ncc, (iXm[1:, aug.cc], iXp[:-1, aug.cc]),
@@ -186,7 +191,9 @@ class CitoProblem:
         self.kernels = kernels_for(model, self.terrain.kind, sc, settings.substeps,
                                    settings.verify_substeps,
                                    bool(settings.complementarity_average),
-                                   float(settings.complementarity_weight_lambda))
+                                   float(settings.complementarity_weight_lambda),
+                                   float(settings.complementarity_weight_switch),
+                                   bool(settings.complementarity_node_slip))
         self._sub = None
 
     # -- scales of MuJoCo coordinates for the goal rows

@@ -268,6 +268,27 @@ def psi_pattern(nc, with_dilation=True, cc_average=True):
     return out
 
 
+def slip_pattern(model, terrain_kind='sinusoid'):
+    """``slip`` group (2 rows per contact: interval start, end): terms (q, v) at Xp[k],
+    (u₀, u₁) of the interval (2 nu), (q, v) at Xm[k+1]. Contact i's rows use φⁿ_i/F̄ and
+    ``|λ_i|~`` (vᵗ of its link at that end; φᵗ_i, γ_i) of that end's state and control.
+    """
+    ix = _Index(model, terrain_kind)
+    nq, nc, nu = ix.nq, ix.nc, ix.nu
+    t0 = np.zeros((2 * nc, 2 * nq), bool)
+    t1 = np.zeros((2 * nc, 2 * nu), bool)
+    t2 = np.zeros((2 * nc, 2 * nq), bool)
+    for i in range(nc):
+        qt, vt = ix.vel_cols(i, 't')
+        cols = qt + [nq + c for c in vt]
+        ucols = [ix.phi_t(i), ix.phi_n(i), ix.gamma(i)]
+        t0[2 * i, cols] = True
+        t1[2 * i, ucols] = True
+        t1[2 * i + 1, [nu + c for c in ucols]] = True
+        t2[2 * i + 1, cols] = True
+    return {0: t0, 1: t1, 2: t2}
+
+
 def goal_pattern(model, mask_q=None, mask_v=None):
     """``goal`` group ``[mask_q (qpos − q_goal), mask_v (qvel − v_goal)]``: one term, (q, v) at
     the final node. ``qpos``: root x (x₀, θ₀), root z (z₀, θ₀), root pitch (θ₀), hinge j
@@ -322,6 +343,7 @@ def group_patterns(problem):
         'continuity': identity_pattern(aug.nq + aug.ny, 2),
         'theta': theta_pattern(model, aug, kind),
         'psi': psi_pattern(nc, with_dilation=psi_terms == 3, cc_average=cc_average),
+        'slip': slip_pattern(model, kind),
         'cc_nonneg': identity_pattern(N_CC * nc, 2),
         'path': identity_pattern(aug.path.stop - aug.path.start, 2),
         'initial': identity_pattern(aug.nxt, 1),
