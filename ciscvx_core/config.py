@@ -243,10 +243,15 @@ class SolverSettings:
     def from_dict(cls, values=None, base=None):
         """Settings from a mapping of overrides (on top of ``base`` or the defaults)."""
         values = dict(values or {})
-        unknown = sorted(set(values) - set(SOLVER_SETTINGS))
+        unknown = sorted(set(values) - set(SOLVER_SETTINGS), key=str)
         if unknown:
-            raise ValueError(f'unknown solver setting(s) {", ".join(unknown)}; known: '
-                             f'{", ".join(SOLVER_SETTINGS)}')
+            import difflib
+            hints = sorted({m for u in unknown
+                            for m in difflib.get_close_matches(str(u), SOLVER_SETTINGS, n=3)})
+            hint = f'; did you mean {", ".join(hints)}?' if hints else ''
+            names = ', '.join(str(u)[:40] for u in unknown[:5])
+            raise ValueError(f'unknown solver setting(s) {names}{hint} ({len(SOLVER_SETTINGS)} '
+                             'settings exist: see SOLVER_SETTINGS in ciscvx_core/config.py)')
         return dataclasses.replace(base or cls(), **values)
 
     def replace(self, **overrides):
