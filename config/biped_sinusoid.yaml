@@ -8,5 +8,8 @@ initial:
   qvel: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 goal:
   qpos: [1.0, null, 0.0, null, null, null, null]   # forward 1 m, torso upright
-horizon: {min: 1.0, max: 4.0}
+# Final time at most 2 s: intervals can then last at most 2/14 s, i.e. RK4 substeps of <= 14 ms.
+# With max 4 s (substeps up to 29 ms) the explicit RK4 of the biped's fast modes went unstable
+# (non-finite linearization at iteration 20, measured).
+horizon: {min: 1.0, max: 2.0}
 solver: {nodes: 15, substeps: 10, seed: 0}
