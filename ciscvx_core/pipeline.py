@@ -87,8 +87,10 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None):
     """
     settings = settings or SolverSettings()
     problem = build_problem(task, settings, model)
-    compile_s = problem.warmup()                       # jit compile or persistent-cache load
+    t0 = time.perf_counter()
     z0 = problem.initial_guess()
+    problem.warmup(z0)                                 # jit compile or persistent-cache load
+    compile_s = time.perf_counter() - t0               # kernels of the guess and linearization
     res = scp.solve(problem, z0, settings.scp(), callback=callback, should_stop=should_stop)
     sol = problem.layout.unpack(res.z)
     t0 = time.perf_counter()

@@ -663,15 +663,23 @@ def test_structural_damage_is_a_task_error(case, tmp_path):
 # ------------------------------------------------------------------------------------------------
 # bursts of goals from several clients, per goal policy
 # ------------------------------------------------------------------------------------------------
-def test_burst_under_policy_reject(ros, clients):
-    planner = RecordingPlanner.make(ros, goal_policy='reject')
+def start_burst(ros, clients, per_client, **planner_params):
+    """A planner with ``planner_params``, 3 clients, a long goal running, then ``per_client``
+    quick goals from each client at once. Returns (planner, clients, plans, running, outs)."""
+    planner = RecordingPlanner.make(ros, **planner_params)
     cs = [clients(f'client{k}') for k in range(3)]
     plans = plan_log(ros)
     running = cs[0].send(goal_msg('running', **LONG))
     wait_feedback(ros, running)
     outs = send_concurrently([
-        (lambda c=c, k=k: [c.send(goal_msg(f'burst-{k}-{i}', **QUICK)) for i in range(3)])
+        (lambda c=c, k=k: [c.send(goal_msg(f'burst-{k}-{i}', **QUICK))
+                           for i in range(per_client)])
         for k, c in enumerate(cs)])
+    return planner, cs, plans, running, outs
+
+
+def test_burst_under_policy_reject(ros, clients):
+    planner, cs, plans, running, outs = start_burst(ros, clients, 3, goal_policy='reject')
     results = [cs[k].wait_result(o, 20.0).result for k, batch in enumerate(outs) for o in batch]
     assert len(results) == 9
     for r in results:
@@ -686,14 +694,8 @@ def test_burst_under_policy_reject(ros, clients):
 
 
 def test_burst_under_policy_queue(ros, clients):
-    planner = RecordingPlanner.make(ros, goal_policy='queue', queue_size=4)
-    cs = [clients(f'client{k}') for k in range(3)]
-    plans = plan_log(ros)
-    running = cs[0].send(goal_msg('running', **LONG))
-    wait_feedback(ros, running)
-    outs = send_concurrently([
-        (lambda c=c, k=k: [c.send(goal_msg(f'burst-{k}-{i}', **QUICK)) for i in range(2)])
-        for k, c in enumerate(cs)])
+    planner, cs, plans, running, outs = start_burst(ros, clients, 2, goal_policy='queue',
+                                                    queue_size=4)
     assert ros.wait_for(lambda: all(o['handle'] is not None for b in outs for o in b), 10.0)
     assert ros.wait_for(lambda: len(planner.submitted) == 5, 10.0)
     assert ros.wait_for(lambda: sum(o['result'] is not None for b in outs for o in b) == 2, 10.0)
@@ -722,14 +724,7 @@ def test_burst_under_policy_queue(ros, clients):
 
 
 def test_burst_under_policy_preempt(ros, clients):
-    planner = RecordingPlanner.make(ros, goal_policy='preempt')
-    cs = [clients(f'client{k}') for k in range(3)]
-    plans = plan_log(ros)
-    running = cs[0].send(goal_msg('running', **LONG))
-    wait_feedback(ros, running)
-    outs = send_concurrently([
-        (lambda c=c, k=k: [c.send(goal_msg(f'burst-{k}-{i}', **QUICK)) for i in range(2)])
-        for k, c in enumerate(cs)])
+    planner, cs, plans, running, outs = start_burst(ros, clients, 2, goal_policy='preempt')
     sent = [(k, o) for k, b in enumerate(outs) for o in b]
     results = {}
     for k, o in sent:

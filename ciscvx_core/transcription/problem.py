@@ -252,10 +252,11 @@ class CitoProblem:
             jac[0, rows] = 0.0
             out[key] = jac
 
-    def warmup(self):
-        """Compile (or load from the persistent cache) the linearization; returns seconds."""
+    def warmup(self, z=None):
+        """Compile (or load from the persistent cache) the linearization, evaluating it at ``z``
+        (default: the initial guess); returns seconds."""
         t0 = time.perf_counter()
-        self.linearize(self.initial_guess(), self.settings.delta0)
+        self.linearize(self.initial_guess() if z is None else z, self.settings.delta0)
         return time.perf_counter() - t0
 
     # -- initialization (Sec. VI): interpolated poses, zero velocities and torques, contact
