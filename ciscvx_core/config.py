@@ -144,8 +144,9 @@ SOLVER_SETTINGS = {
     'complementarity_weight_switch': Setting(float, 0.0, 1.0, 'delta_w > 0: the lambda weight '
                                              'switches on late in the homotopy, w(delta) = '
                                              'clip(delta_w/delta, 1, w); 0: constant w'),
-    'complementarity_node_slip': Setting(int, 0, 1, '1: also bound phi_n |lambda|~ pointwise '
-                                         'at both ends of each interval (node-wise (8))'),
+    'complementarity_endpoints': Setting(int, 0, 2, 'pointwise (8) at both ends of each '
+                                         'interval: 0 none, 1 the (phi_n, lambda) pair, 2 all '
+                                         'three pairs'),
     'row_scale_complementarity': Setting(float, 1e-6, 1e6, 'row scale of the relaxed '
                                          'complementarity rows (17c, 17f) in the l1 penalty'),
     'w_torque': Setting(float, 0.0, 1e6, 'weight of the cumulative squared joint torques'),
@@ -197,14 +198,14 @@ class SolverSettings:
     restitution: float = 0.0
     eps_path: float = 1e-4
     smooth: float = 5e-2
-    smooth_velocity: float = 0.05
+    smooth_velocity: float = 0.015
     ramp: float = 1e-3
     dilation_min: float = 0.1
     dilation_max: float = 1.0
     complementarity_average: int = 1
     complementarity_weight_lambda: float = 1.0
     complementarity_weight_switch: float = 0.0
-    complementarity_node_slip: int = 0
+    complementarity_endpoints: int = 1
     row_scale_complementarity: float = 1.0
     w_torque: float = 1.0
     w_time: float = 0.0

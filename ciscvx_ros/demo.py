@@ -1,6 +1,6 @@
 """``make demo``: planner, tracker and a client node in one process, one goal, one table.
 
-    python -m ciscvx_ros.demo [--task config/monopod_flat.yaml] [--out out/demo]
+    python -m ciscvx_ros.demo [--task config/monopod_reduced.yaml] [--out out/demo]
                               [--real-time-factor 0] [--no-render] [--timeout 900]
 
 The planner preloads the task's robot with the task's solver settings, the client sends the task
@@ -22,7 +22,7 @@ import threading  # noqa: E402
 import time  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DEFAULT_TASK = os.path.join('config', 'monopod_flat.yaml')
+DEFAULT_TASK = os.path.join('config', 'monopod_reduced.yaml')
 
 
 def _find_task(path):

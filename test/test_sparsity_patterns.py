@@ -22,11 +22,12 @@ SAMPLES = 3
 CASES = [('monopod', 'flat', {}), ('monopod', 'sinusoid', {}), ('biped', 'flat', {}),
          ('biped', 'sinusoid', {}),
          ('monopod', 'flat', dict(restitution=0.5, complementarity_average=0)),
-         ('monopod', 'sinusoid', dict(complementarity_node_slip=1)),
-         ('biped', 'flat', dict(complementarity_node_slip=1))]
+         ('monopod', 'sinusoid', dict(complementarity_endpoints=1)),
+         ('biped', 'flat', dict(complementarity_endpoints=1)),
+         ('biped', 'sinusoid', dict(complementarity_endpoints=2))]
 # upper bounds of the kept fraction per group (all terms together): not trivially dense
 MAX_KEPT = dict(dynamics=0.45, impact=0.75, continuity=0.1, theta=0.3, psi=0.5, cc_nonneg=0.25,
-                path=0.5, initial=0.1, goal=0.1, slip=0.6)
+                path=0.5, initial=0.1, goal=0.1, endpoints=0.6)
 
 
 def _problem(robot, kind, overrides):

@@ -38,7 +38,7 @@ def test_linearization_matches_central_differences(small):
     delta = 0.05
     lin = p.linearize(z, delta)
     groups = {g.name: g for g in p.groups}
-    for name in ('dynamics', 'impact', 'theta', 'psi', 'goal'):
+    for name in ('dynamics', 'impact', 'theta', 'psi', 'endpoints', 'goal'):
         dz = rng.standard_normal(p.layout.n) * p.layout.scale
         h = 1e-6
         fd = (p.linearize(z + h * dz, delta).data[name].value

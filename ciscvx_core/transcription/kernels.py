@@ -34,7 +34,7 @@ def _bind(model, kind, sc, params):
 
 
 def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, lambda_switch,
-                  node_slip, params, Xm, Xp, U, S, Phi, Gam, delta):
+                  endpoints, params, Xm, Xp, U, S, Phi, Gam, delta):
     """Values and Jacobians of every nonconvex constraint of (17) at one iterate.
 
     The math is written for one interval / one node (``augmented.py``, ``nodes.py``) and vmapped
@@ -85,20 +85,20 @@ def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, lambda_s
     out['psi/0'], out['psi/1'] = jpsi[0], jpsi[1]
     out['psi/2'] = jpsi[2][..., None]
 
-    if node_slip:
+    if endpoints:
         nu = U.shape[-1]
         w = nodes.lambda_weight(delta, weight_lambda, lambda_switch)
 
-        def slip(xs, u01, xe):
+        def ends(xs, u01, xe):
             u = u01.reshape(2, nu)
             c0 = interval_integrands(model, terrain, sc, xs, u[0])[:N_CC * nc]
             c1 = interval_integrands(model, terrain, sc, xe, u[1])[:N_CC * nc]
-            return nodes.node_slip(c0, c1, delta, w)
+            return nodes.endpoint_pairs(c0, c1, delta, w, all_pairs=endpoints == 2)
 
         xs_, u01_, xe_ = Xp[:-1, :nx], U.reshape(U.shape[0], 2 * nu), Xm[1:, :nx]
-        jsl = jax.vmap(jax.jacfwd(slip, argnums=(0, 1, 2)))(xs_, u01_, xe_)
-        out['slip/value'] = jax.vmap(slip)(xs_, u01_, xe_)
-        out['slip/0'], out['slip/1'], out['slip/2'] = jsl
+        jen = jax.vmap(jax.jacfwd(ends, argnums=(0, 1, 2)))(xs_, u01_, xe_)
+        out['endpoints/value'] = jax.vmap(ends)(xs_, u01_, xe_)
+        out['endpoints/0'], out['endpoints/1'], out['endpoints/2'] = jen
 
     def goal_fn(x):
         return nodes.goal_residual(model, x, params['goal_q'], params['mask_q'],
@@ -209,11 +209,11 @@ def link_segment_points(model):
 
 
 def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True,
-                weight_lambda=1.0, lambda_switch=0.0, node_slip=False):
+                weight_lambda=1.0, lambda_switch=0.0, endpoints=False):
     """The jitted kernels for this structure, built once per process (thread-safe)."""
     key = (id(model), kind, sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, int(substeps),
            int(verify_substeps), bool(cc_average), float(weight_lambda), float(lambda_switch),
-           bool(node_slip))
+           int(endpoints))
     with _LOCK:
         k = _CACHE.get(key)
         if k is None:
@@ -221,7 +221,7 @@ def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True,
             k = Kernels(
                 linearize=jax.jit(partial(linearize_all, *args, int(substeps),
                                           bool(cc_average), float(weight_lambda),
-                                          float(lambda_switch), bool(node_slip))),
+                                          float(lambda_switch), int(endpoints))),
                 aux_increments=jax.jit(partial(aux_increments, *args, int(substeps))),
                 dense=jax.jit(partial(dense, *args, int(substeps))),
                 dense_verify=jax.jit(partial(dense, *args, int(verify_substeps))),

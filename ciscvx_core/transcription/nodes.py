@@ -78,21 +78,27 @@ def psi(nc, y_next_minus, y_plus, delta, scale=1.0, weight_lambda=1.0, lambda_sw
     return rows.reshape(-1)
 
 
-def node_slip(cc_start, cc_end, delta, weight=1.0):
-    """Node-wise (φⁿ, |λ|~) pairs at the two ends of one interval, ``(2 nc,)``, contact-major.
+def endpoint_pairs(cc_start, cc_end, delta, weight=1.0, all_pairs=True):
+    """Pointwise cross-complementarity (8) at the two ends of one interval, ``(6 nc,)`` (or
+    ``(2 nc,)`` with ``all_pairs=False``: the (φⁿ, |λ|~) pair only).
 
     ``cc_start, cc_end (5 nc,)`` are the cross-complementarity integrands (``augmented.py``) at
     the interval's start (x⁺ of its first node, u₀) and end (x⁻ of its last node, u₁). The
-    pointwise (8) holds there as well; the integral pair (17c) only bounds the interval averages,
-    so the tangential velocity of a loaded foot right after a node (a small impulse) or right
-    before one is otherwise free. Rows per contact: FB^δ(φⁿ/F̄, w |λ|~) at the start, at the end.
+    integral pairs (17c) bound only the products of the interval averages, so a loaded foot may
+    still lift or slide right after or right before a node, where the force is largest or
+    smallest in the interval; (8) holds at every instant, so in particular at these two.
+    Rows per contact, contact-major: FB^δ(φⁿ/F̄, sd/L̄), FB^δ(φⁿ/F̄, w |λ|~), FB^δ(γ/V̄, ρ/F̄)
+    at the start, then the same at the end (``w`` is the λ weight of ``psi``).
     """
-    a = cc_start.reshape(-1, N_CC)
-    b = cc_end.reshape(-1, N_CC)
-    rows = jnp.stack([dyn.fischer_burmeister(a[:, CC_PHI], weight * a[:, CC_LAMBDA], delta),
-                      dyn.fischer_burmeister(b[:, CC_PHI], weight * b[:, CC_LAMBDA], delta)],
-                     axis=-1)
-    return rows.reshape(-1)
+    rows = []
+    for c in (cc_start.reshape(-1, N_CC), cc_end.reshape(-1, N_CC)):
+        lam = dyn.fischer_burmeister(c[:, CC_PHI], weight * c[:, CC_LAMBDA], delta)
+        if all_pairs:
+            rows += [dyn.fischer_burmeister(c[:, CC_PHI], c[:, CC_SD], delta), lam,
+                     dyn.fischer_burmeister(c[:, CC_GAMMA], c[:, CC_RHO], delta)]
+        else:
+            rows.append(lam)
+    return jnp.stack(rows, axis=-1).reshape(-1)
 
 
 def lambda_weight(delta, weight_lambda=1.0, lambda_switch=0.0):

@@ -123,10 +123,11 @@ class CitoProblem:
         groups.append(LinearizedInequality('psi', N - 1, 3 * nc,
                                            (iXm[1:, aug.cc], iXp[:-1, aug.cc], iS[:, None]),
                                            row_scale=settings.row_scale_complementarity))
-        if settings.complementarity_node_slip:
-            # node-wise (φⁿ, |λ|~) at both ends of each interval (opt-in, ``nodes.node_slip``)
+        if settings.complementarity_endpoints:
+            # pointwise (8) at both ends of each interval (``nodes.endpoint_pairs``)
+            rows = (6 if settings.complementarity_endpoints == 2 else 2) * nc
             groups.append(LinearizedInequality(
-                'slip', N - 1, 2 * nc, (iXp[:-1, :nx], iU.reshape(N - 1, 2 * nu), iXm[1:, :nx]),
+                'endpoints', N - 1, rows, (iXp[:-1, :nx], iU.reshape(N - 1, 2 * nu), iXm[1:, :nx]),
                 row_scale=settings.row_scale_complementarity))
         eye = np.eye(ncc)
         groups.append(LinearInequality(
@@ -193,7 +194,7 @@ class CitoProblem:
                                    bool(settings.complementarity_average),
                                    float(settings.complementarity_weight_lambda),
                                    float(settings.complementarity_weight_switch),
-                                   bool(settings.complementarity_node_slip))
+                                   int(settings.complementarity_endpoints))
         self._sub = None
 
     # -- scales of MuJoCo coordinates for the goal rows

@@ -268,24 +268,30 @@ def psi_pattern(nc, with_dilation=True, cc_average=True):
     return out
 
 
-def slip_pattern(model, terrain_kind='sinusoid'):
-    """``slip`` group (2 rows per contact: interval start, end): terms (q, v) at Xp[k],
-    (u₀, u₁) of the interval (2 nu), (q, v) at Xm[k+1]. Contact i's rows use φⁿ_i/F̄ and
-    ``|λ_i|~`` (vᵗ of its link at that end; φᵗ_i, γ_i) of that end's state and control.
+def endpoints_pattern(model, terrain_kind='sinusoid', all_pairs=True):
+    """``endpoints`` group (6 rows per contact: three pairs at the interval start, three at its
+    end): terms (q, v) at Xp[k], (u₀, u₁) of the interval (2 nu), (q, v) at Xm[k+1]. Contact
+    i's rows at one end use that end's state and control only: FB(φⁿ, sd) (sd; φⁿ),
+    FB(φⁿ, |λ|~) (vᵗ of its link; φᵗ, φⁿ, γ), FB(γ, ρ) (φᵗ, φⁿ, γ). ``all_pairs=False``: the
+    (φⁿ, |λ|~) rows only (2 per contact).
     """
     ix = _Index(model, terrain_kind)
     nq, nc, nu = ix.nq, ix.nc, ix.nu
-    t0 = np.zeros((2 * nc, 2 * nq), bool)
-    t1 = np.zeros((2 * nc, 2 * nu), bool)
-    t2 = np.zeros((2 * nc, 2 * nq), bool)
+    pairs = (0, 1, 2) if all_pairs else (1,)
+    n = len(pairs)
+    t0 = np.zeros((2 * n * nc, 2 * nq), bool)
+    t1 = np.zeros((2 * n * nc, 2 * nu), bool)
+    t2 = np.zeros((2 * n * nc, 2 * nq), bool)
     for i in range(nc):
         qt, vt = ix.vel_cols(i, 't')
-        cols = qt + [nq + c for c in vt]
-        ucols = [ix.phi_t(i), ix.phi_n(i), ix.gamma(i)]
-        t0[2 * i, cols] = True
-        t1[2 * i, ucols] = True
-        t1[2 * i + 1, [nu + c for c in ucols]] = True
-        t2[2 * i + 1, cols] = True
+        state = [ix.sd_q(i), qt + [nq + c for c in vt], []]
+        ctrl = [[ix.phi_n(i)], [ix.phi_t(i), ix.phi_n(i), ix.gamma(i)],
+                [ix.phi_t(i), ix.phi_n(i), ix.gamma(i)]]
+        for end, (ts, off) in enumerate(((t0, 0), (t2, nu))):
+            for j, pair in enumerate(pairs):
+                r = 2 * n * i + n * end + j
+                ts[r, state[pair]] = True
+                t1[r, [off + c for c in ctrl[pair]]] = True
     return {0: t0, 1: t1, 2: t2}
 
 
@@ -343,7 +349,8 @@ def group_patterns(problem):
         'continuity': identity_pattern(aug.nq + aug.ny, 2),
         'theta': theta_pattern(model, aug, kind),
         'psi': psi_pattern(nc, with_dilation=psi_terms == 3, cc_average=cc_average),
-        'slip': slip_pattern(model, kind),
+        'endpoints': endpoints_pattern(
+            model, kind, getattr(problem.settings, 'complementarity_endpoints', 2) == 2),
         'cc_nonneg': identity_pattern(N_CC * nc, 2),
         'path': identity_pattern(aug.path.stop - aug.path.start, 2),
         'initial': identity_pattern(aug.nxt, 1),

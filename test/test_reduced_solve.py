@@ -1,0 +1,72 @@
+"""A reduced monopod solve (8 nodes) from the naive initialization, with the default method.
+
+The task is the shipped ``config/monopod_reduced.yaml`` (0.2 m forward in 0.4–1.0 s). The
+assertions are the physics of the plan, not the numbers of one run: Algorithm 1 terminates by
+its own criteria, every continuous-time check of the verification holds between nodes, the
+contact sequence found by the solver has flight, sustained contact and an impact, and the plan
+replayed by our own dynamics ends at the goal.
+"""
+import os
+
+import numpy as np
+import pytest
+
+import ciscvx_core  # noqa: F401  (float64, XLA flags)
+from ciscvx_core.io.tasks import load_task_file
+from ciscvx_core.pipeline import robot_model, solve
+
+TASK = os.path.join(os.path.dirname(__file__), '..', 'config', 'monopod_reduced.yaml')
+
+
+@pytest.fixture(scope='module')
+def reduced():
+    task, settings, model = load_task_file(TASK, robot_model)
+    return task, settings, model, solve(task, settings, model=model)
+
+
+def test_reduced_monopod_converges_and_verifies(reduced):
+    task, settings, model, result = reduced
+    assert result.status == 'converged', result.message
+    assert result.valid
+    ver = result.verification
+    assert ver.passed, ver.report
+    # each figure against its stated tolerance (the verification's own gate, spelled out)
+    assert ver.max_penetration <= settings.tol_penetration
+    assert ver.max_complementarity <= settings.tol_complementarity
+    assert ver.max_shooting_defect <= settings.tol_defect
+    assert ver.max_joint_drift <= settings.tol_joint_drift
+    assert ver.goal_distance <= settings.tol_goal
+    last = result.history[-1]
+    assert last.delta <= settings.delta_min * (1 + 1e-9)
+    assert last.J_px <= settings.eps_px and last.J_ep <= settings.eps_ep
+
+
+def test_reduced_monopod_finds_a_contact_sequence(reduced):
+    task, settings, model, result = reduced
+    modes = result.contact_modes[:, 0]
+    assert (modes == 0).any(), f'no flight phase: {modes}'
+    assert (modes > 0).any(), f'no sustained contact: {modes}'
+    assert result.impacts[1:].any(), 'no impact after the start'
+    traj = result.trajectory
+    # flight intervals carry no load; some contact interval carries the body (stance)
+    t, force = traj['t'], traj['contact_force'][:, 0, 1]
+    weight = float(np.sum(model.link_mass)) * 9.81
+    edges = traj['t_nodes']
+    stance = []
+    for k, mode in enumerate(modes):
+        inside = (t > edges[k] + 1e-9) & (t < edges[k + 1] - 1e-9)
+        if mode == 0:
+            assert force[inside].max() < 0.02 * weight, k
+        else:
+            stance.append(force[inside].mean())
+    assert max(stance) > 0.5 * weight, stance
+
+
+def test_reduced_monopod_reaches_the_goal_with_its_own_dynamics(reduced):
+    task, settings, model, result = reduced
+    traj = result.trajectory
+    assert traj['qpos'][0] == pytest.approx(model.default_qpos, abs=1e-9)
+    assert traj['qpos'][-1, 0] == pytest.approx(0.2, abs=settings.tol_goal)
+    assert task.t_min - 1e-9 <= result.final_time_s <= task.t_max + 1e-9
+    # the stance foot never sinks more than the tolerance between nodes
+    assert traj['sd'].min() >= -settings.tol_penetration
