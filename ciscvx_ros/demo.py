@@ -1,7 +1,8 @@
 """``make demo``: planner, tracker and a client node in one process, one goal, one table.
 
     python -m ciscvx_ros.demo [--task config/monopod_reduced.yaml] [--out out/demo]
-                              [--real-time-factor 0] [--no-render] [--timeout 900]
+                              [--real-time-factor 0] [--tracker-mode pd] [--no-render]
+                              [--timeout 900]
 
 The planner preloads the task's robot with the task's solver settings, the client sends the task
 as a PlanTrajectory goal and prints one line per SCP iteration from the feedback; the tracker
@@ -60,6 +61,9 @@ def parse_args(argv=None):
     p.add_argument('--out', default=os.path.join('out', 'demo'), help='output folder')
     p.add_argument('--real-time-factor', type=float, default=0.0,
                    help='replay speed (0 = as fast as possible, 1 = real time)')
+    p.add_argument('--tracker-mode', default='pd',
+                   choices=('feedforward', 'pd', 'predictive_sampling'),
+                   help="the tracker's replay mode, default %(default)s")
     p.add_argument('--no-render', action='store_true', help='do not render the replay')
     p.add_argument('--no-figures', action='store_true', help='do not write the HTML figures')
     p.add_argument('--timeout', type=float, default=900.0, help='give up after this many s')
@@ -126,6 +130,7 @@ def run(args):
         print(f'demo: planner ready after {time.monotonic() - t0:.1f} s')
         tracker = TrackerNode(context=context, parameter_overrides=[
             Parameter('real_time_factor', value=float(args.real_time_factor)),
+            Parameter('mode', value=args.tracker_mode),
             Parameter('render_dir', value='' if args.no_render else replay_dir)])
         nodes.append(tracker)
         client = rclpy.create_node('demo_client', context=context)
