@@ -357,11 +357,12 @@ def test_malformed_goals_get_error_codes_and_leave_node_and_memory_intact(ros, c
     """Every malformed GoalState (action and topic) is answered with a validation ErrorCode and
     a readable message; nothing is solved or published; the node serves afterwards; and memory
     does not grow: after a warm-up round of the same goals, gc and the action server's result
-    timeout (1 s here, so retained results are not counted), four more rounds (~180 action
-    goals, as many on the topic) must add less than RSS_BOUND_MIB of RSS, i.e. under ~25 KiB
-    per goal (measured: ~0-2 MiB in all; a leaked rejected plan, model or job per goal would
-    exceed it), and the server must hold no goal afterwards."""
-    RSS_BOUND_MIB = 4.0
+    timeout (1 s here, so retained results are not counted), ROUNDS more rounds (~360 action
+    goals, as many on the topic) must add less than RSS_BOUND_MIB of RSS, i.e. under ~22 KiB
+    per goal (measured: 0.6 MiB over 180 goals alone, 4.4 MiB once in the full suite, where the
+    allocator of a 1.3 GiB process grows in steps; a leaked rejected plan, model or job per goal
+    would exceed it), and the server must hold no goal afterwards."""
+    ROUNDS, RSS_BOUND_MIB = 8, 8.0
     planner = RecordingPlanner.make(ros, result_timeout_s=1.0)
     client = clients()
     plans = plan_log(ros)
@@ -404,12 +405,12 @@ def test_malformed_goals_get_error_codes_and_leave_node_and_memory_intact(ros, c
         ask(goal, expected)
     assert expired()
     rss0 = rss_mib()
-    for _ in range(4):
+    for _ in range(ROUNDS):
         for goal, expected in sent:
             ask(goal, expected)
     assert expired()
     rss1 = rss_mib()
-    n = 4 * len(sent)
+    n = ROUNDS * len(sent)
     print(f'\nRSS over {n} malformed goals (+ as many on the topic): {rss0:.1f} -> '
           f'{rss1:.1f} MiB ({1024 * (rss1 - rss0) / n:+.1f} KiB per goal)')
     assert rss1 - rss0 < RSS_BOUND_MIB, (rss0, rss1)
