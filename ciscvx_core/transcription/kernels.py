@@ -88,12 +88,13 @@ def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, lambda_s
     if endpoints:
         nu = U.shape[-1]
         w = nodes.lambda_weight(delta, weight_lambda, lambda_switch)
+        all_pairs = nodes.endpoint_pair_count(endpoints) == 3
 
         def ends(xs, u01, xe):
             u = u01.reshape(2, nu)
             c0 = interval_integrands(model, terrain, sc, xs, u[0])[:N_CC * nc]
             c1 = interval_integrands(model, terrain, sc, xe, u[1])[:N_CC * nc]
-            return nodes.endpoint_pairs(c0, c1, delta, w, all_pairs=endpoints == 2)
+            return nodes.endpoint_pairs(c0, c1, delta, w, all_pairs)
 
         xs_, u01_, xe_ = Xp[:-1, :nx], U.reshape(U.shape[0], 2 * nu), Xm[1:, :nx]
         jen = jax.vmap(jax.jacfwd(ends, argnums=(0, 1, 2)))(xs_, u01_, xe_)
@@ -209,7 +210,7 @@ def link_segment_points(model):
 
 
 def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True,
-                weight_lambda=1.0, lambda_switch=0.0, endpoints=False):
+                weight_lambda=1.0, lambda_switch=0.0, endpoints=0):
     """The jitted kernels for this structure, built once per process (thread-safe)."""
     key = (id(model), kind, sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, int(substeps),
            int(verify_substeps), bool(cc_average), float(weight_lambda), float(lambda_switch),

@@ -78,6 +78,12 @@ def psi(nc, y_next_minus, y_plus, delta, scale=1.0, weight_lambda=1.0, lambda_sw
     return rows.reshape(-1)
 
 
+def endpoint_pair_count(mode):
+    """Pairs per contact and interval end for the ``complementarity_endpoints`` setting ``mode``
+    (1: the (φⁿ, |λ|~) pair, 2: all three pairs)."""
+    return 3 if int(mode) == 2 else 1
+
+
 def endpoint_pairs(cc_start, cc_end, delta, weight=1.0, all_pairs=True):
     """Pointwise cross-complementarity (8) at the two ends of one interval, ``(6 nc,)`` (or
     ``(2 nc,)`` with ``all_pairs=False``: the (φⁿ, |λ|~) pair only).

@@ -44,6 +44,7 @@ from ..canonical import (Block, Bounds, ConvexSubproblem, GroupData, LinearEqual
 from ..scp import Linearization
 from .augmented import N_CC, AugmentedLayout
 from .kernels import kernels_for
+from .nodes import endpoint_pair_count
 from .scales import task_scales
 from .sparsity import group_patterns, with_patterns
 
@@ -125,7 +126,7 @@ class CitoProblem:
                                            row_scale=settings.row_scale_complementarity))
         if settings.complementarity_endpoints:
             # pointwise (8) at both ends of each interval (``nodes.endpoint_pairs``)
-            rows = (6 if settings.complementarity_endpoints == 2 else 2) * nc
+            rows = 2 * endpoint_pair_count(settings.complementarity_endpoints) * nc
             groups.append(LinearizedInequality(
                 'endpoints', N - 1, rows, (iXp[:-1, :nx], iU.reshape(N - 1, 2 * nu), iXm[1:, :nx]),
                 row_scale=settings.row_scale_complementarity))

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..canonical import Term
 from .augmented import CC_GAMMA, CC_LAMBDA, CC_PHI, CC_RHO, CC_SD, N_CC, AugmentedLayout
+from .nodes import endpoint_pair_count
 
 TERRAIN_KINDS = ('flat', 'sinusoid')
 X, Z, TH = 0, 1, 2
@@ -350,7 +351,7 @@ def group_patterns(problem):
         'theta': theta_pattern(model, aug, kind),
         'psi': psi_pattern(nc, with_dilation=psi_terms == 3, cc_average=cc_average),
         'endpoints': endpoints_pattern(
-            model, kind, getattr(problem.settings, 'complementarity_endpoints', 2) == 2),
+            model, kind, endpoint_pair_count(problem.settings.complementarity_endpoints) == 3),
         'cc_nonneg': identity_pattern(N_CC * nc, 2),
         'path': identity_pattern(aug.path.stop - aug.path.start, 2),
         'initial': identity_pattern(aug.nxt, 1),
