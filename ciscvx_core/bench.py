@@ -400,7 +400,7 @@ def _add_arguments(p):
     p.add_argument('--robot', required=True, choices=ROBOTS)
     p.add_argument('--iterations', type=int, default=20, help='SCP iterations K (default 20)')
     p.add_argument('--nodes', type=int, default=15, help='grid nodes N (default 15)')
-    p.add_argument('--substeps', type=int, default=10, help='RK4 substeps (default 10)')
+    p.add_argument('--substeps', type=int, default=10, help='Runge-Kutta substeps (default 10)')
     p.add_argument('--nodes-list', default='',
                    help='comma-separated N for the scaling study, e.g. 10,15,30,60 (default: '
                         'none)')

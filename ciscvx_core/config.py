@@ -35,6 +35,9 @@ class ScpSettings:
         clamp_delta: the shrink gives ``max(alpha delta, delta_min)``, so delta never goes below
             delta_min and the loop ends by line 2's J criteria (False: the exact rule, delta keeps
             shrinking while J_px > eps_px).
+        fixed_delta: no homotopy: every subproblem is solved at delta0 and the loop ends when
+            J_px <= eps_px and J_ep <= eps_ep after at least one iteration (delta_min, n_stall
+            and alpha are unused). The mode-fixed refinement after Algorithm 1 runs this way.
     """
 
     w_px: float = 2000.0
@@ -50,6 +53,7 @@ class ScpSettings:
     homotopy_floor_px: float = 1e-8
     homotopy_floor_ep: float = 1e-7
     clamp_delta: bool = True
+    fixed_delta: bool = False
 
     def __post_init__(self):
         self.validate()
@@ -73,7 +77,7 @@ class ScpSettings:
             raise ValueError(f'ScpSettings.w_ep must be > 0, got {self.w_ep}')
         if finite('delta0') <= 0:
             raise ValueError(f'ScpSettings.delta0 must be > 0, got {self.delta0}')
-        if not 0 < finite('delta_min') < self.delta0:
+        if not 0 < finite('delta_min') < self.delta0 and not self.fixed_delta:
             raise ValueError('ScpSettings.delta_min must satisfy 0 < delta_min < delta0, got '
                              f'delta_min={self.delta_min}, delta0={self.delta0}')
         integer('n_stall', 1)
@@ -92,6 +96,8 @@ class ScpSettings:
                 raise ValueError(f'ScpSettings.{name} must be >= 0, got {getattr(self, name)}')
         if self.clamp_delta not in (True, False, 0, 1):
             raise ValueError(f'ScpSettings.clamp_delta must be a bool, got {self.clamp_delta!r}')
+        if self.fixed_delta not in (True, False, 0, 1):
+            raise ValueError(f'ScpSettings.fixed_delta must be a bool, got {self.fixed_delta!r}')
         return self
 
     def replace(self, **overrides) -> 'ScpSettings':
@@ -114,12 +120,15 @@ class Setting:
     description: str
 
 
-_SCP_FIELDS = tuple(f.name for f in dataclasses.fields(ScpSettings))
+_SCP_FIELDS = tuple(f.name for f in dataclasses.fields(ScpSettings) if f.name != 'fixed_delta')
 
 SOLVER_SETTINGS = {
     # transcription of problem (17)
     'nodes': Setting(int, 3, 200, 'grid nodes N'),
-    'substeps': Setting(int, 1, 100, 'RK4 substeps per interval'),
+    'substeps': Setting(int, 1, 100, 'Runge-Kutta substeps per interval'),
+    'integrator_order': Setting(int, 4, 5, 'fixed-step Runge-Kutta scheme of the transcription: '
+                                '4 classical RK4, 5 the fifth-order weights of Fehlberg\'s '
+                                'RK4(5) pair'),
     'seed': Setting(int, 0, 2 ** 31 - 1, 'seed of the initial guess (contact forces sampled '
                     'from the friction cone)'),
     'friction': Setting(float, 0.0, 10.0, 'friction coefficient mu of every contact'),
@@ -149,6 +158,16 @@ SOLVER_SETTINGS = {
                                          'three pairs'),
     'row_scale_complementarity': Setting(float, 1e-6, 1e6, 'row scale of the relaxed '
                                          'complementarity rows (17c, 17f) in the l1 penalty'),
+    'refine_modes': Setting(int, 0, 1, '1: after Algorithm 1 converges, fix the contact modes '
+                            'it found and re-solve with each complementarity on its side '
+                            '(mode-fixed refinement)'),
+    'refine_slip': Setting(float, 1e-9, 1.0, 'refinement: bound on |lambda| / V-bar at every RK '
+                           'point of an interval held in contact'),
+    'refine_lift': Setting(float, 1e-9, 1.0, 'refinement: bound on sd / L-bar at every RK point '
+                           'of an interval held in contact'),
+    'refine_min_load': Setting(float, 0.0, 1e3, 'refinement: an interval whose average normal '
+                               'force is below this (times m g) is held in flight'),
+    'refine_max_iterations': Setting(int, 1, 1000000, 'refinement: SCP iteration limit'),
     'w_torque': Setting(float, 0.0, 1e6, 'weight of the cumulative squared joint torques'),
     'w_time': Setting(float, 0.0, 1e6, 'weight of the final time'),
     # SCP and Algorithm 1
@@ -193,6 +212,7 @@ class SolverSettings:
 
     nodes: int = 15
     substeps: int = 10
+    integrator_order: int = 5
     seed: int = 0
     friction: float = 1.0
     restitution: float = 0.0
@@ -207,6 +227,11 @@ class SolverSettings:
     complementarity_weight_switch: float = 0.0
     complementarity_endpoints: int = 1
     row_scale_complementarity: float = 1.0
+    refine_modes: int = 1
+    refine_slip: float = 3e-3
+    refine_lift: float = 3e-3
+    refine_min_load: float = 0.05
+    refine_max_iterations: int = 300
     w_torque: float = 1.0
     w_time: float = 0.0
     w_px: float = ScpSettings.w_px

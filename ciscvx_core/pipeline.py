@@ -4,6 +4,7 @@
 planner, the benchmarks). A failed solve is a value: its status says what happened, and the best
 iterate, its trajectory and its verification report are still returned.
 """
+import dataclasses
 import threading
 import time
 from dataclasses import dataclass
@@ -13,6 +14,7 @@ import numpy as np
 from . import scp
 from .config import SolverSettings
 from .robots import load_robot
+from .transcription.modes import mode_fix
 from .transcription.problem import CitoProblem
 from .transcription.trajectory import (Verification, contact_modes, fine_trajectory,
                                        impact_nodes, verify)
@@ -67,16 +69,33 @@ class SolveResult:
     model: object
     task: object
     settings: SolverSettings
+    refinement: object = None   # Refinement, or None when it did not run
 
     @property
     def valid(self):
         return self.status == scp.ScpStatus.CONVERGED.value
 
 
-def build_problem(task, settings, model=None):
-    """The transcription of ``task``; kernels are shared with earlier tasks of the same robot."""
+def build_problem(task, settings, model=None, stance=False):
+    """The transcription of ``task``; kernels are shared with earlier tasks of the same robot.
+    ``stance``: with the stance rows of the mode-fixed refinement."""
     model = model or robot_model(task.robot, settings)
-    return CitoProblem(model, task, settings)
+    return CitoProblem(model, task, settings, stance=stance)
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """Outcome of the mode-fixed refinement after Algorithm 1 (``transcription.modes``).
+
+    ``status``/``message``/``iterations`` of its SCP run (fixed δ); ``modes``: per contact, one
+    letter per interval (F flight, S stick, L slide); ``used``: its iterate replaced Algorithm
+    1's (only when it converged)."""
+
+    status: str
+    message: str
+    iterations: int
+    modes: tuple
+    used: bool
 
 
 def solve(task, settings=None, *, model=None, callback=None, should_stop=None):
@@ -92,6 +111,10 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None):
     problem.warmup(z0)                                 # jit compile or persistent-cache load
     compile_s = time.perf_counter() - t0               # kernels of the guess and linearization
     res = scp.solve(problem, z0, settings.scp(), callback=callback, should_stop=should_stop)
+    refinement = None
+    if settings.refine_modes and res.status == scp.ScpStatus.CONVERGED:
+        res, refinement, refine_compile_s = _refine(problem, res, callback, should_stop)
+        compile_s += refine_compile_s
     sol = problem.layout.unpack(res.z)
     t0 = time.perf_counter()
     trajectory = fine_trajectory(problem, sol)
@@ -99,6 +122,8 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None):
     phase_ms = dict(res.phase_ms)
     phase_ms['verify'] = 1e3 * (time.perf_counter() - t0)
     status, message = str(res.status.value), res.message
+    if refinement is not None and not refinement.used:
+        message += f' (mode-fixed refinement not used: {refinement.message})'
     if status == scp.ScpStatus.CONVERGED.value and not verification.passed:
         status, message = VERIFICATION_FAILED, 'converged at the nodes, but ' + verification.report
     aug = problem.aug
@@ -111,7 +136,50 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None):
         final_time_s=float(np.sum(sol['S'])), verification=verification,
         trajectory=trajectory, solution=sol, contact_modes=contact_modes(problem, sol),
         impacts=impact_nodes(problem, sol), history=list(res.history), model=problem.model,
-        task=task, settings=settings)
+        task=task, settings=settings, refinement=refinement)
+
+
+def _refine(problem, res, callback=None, should_stop=None):
+    """Mode-fixed refinement: from Algorithm 1's converged iterate, fix the contact modes it
+    found (``modes.mode_fix``) and run the prox-linear SCP at the fixed δ_min until J_px and
+    J_ep meet their tolerances. Returns ``(ScpResult, Refinement, compile seconds)``: the
+    combined result (iterations, history, times and phases of both runs) with the refined
+    iterate when it converged, else Algorithm 1's iterate and the refinement's reason."""
+    s = problem.settings
+    fix = mode_fix(problem, problem.layout.unpack(res.z), s.refine_min_load)
+    rp = build_problem(problem.task, s, problem.model, stance=True)
+    rp.params.update(cc_branch=fix.branch, stance_mask=fix.contact.astype(float))
+    t0 = time.perf_counter()
+    rp.warmup(res.z)
+    compile_s = time.perf_counter() - t0
+    limit = 0.0
+    if s.time_limit_s > 0:
+        limit = max(s.time_limit_s - res.solve_time_s, 1e-3)
+    ps = s.scp().replace(delta0=res.delta, fixed_delta=True, time_limit_s=limit,
+                         max_iterations=int(s.refine_max_iterations))
+    n1 = res.iterations
+
+    def renumbered(rec):
+        if callback is not None:
+            callback(dataclasses.replace(rec, iteration=rec.iteration + n1))
+    r2 = scp.solve(rp, res.z, ps, callback=renumbered, should_stop=should_stop)
+    used = r2.status == scp.ScpStatus.CONVERGED
+    phase = {k: res.phase_ms.get(k, 0.0) + r2.phase_ms.get(k, 0.0)
+             for k in set(res.phase_ms) | set(r2.phase_ms)}
+    history = list(res.history) + [dataclasses.replace(r, iteration=r.iteration + n1)
+                                   for r in r2.history]
+    base = r2 if used else res
+    status = r2.status if r2.status == scp.ScpStatus.CANCELED else res.status
+    message = r2.message if status != res.status else res.message
+    if used:
+        message = f'{res.message}; mode-fixed refinement {r2.message}'
+    combined = dataclasses.replace(
+        base, status=status, message=message, iterations=n1 + r2.iterations, history=history,
+        solve_time_s=res.solve_time_s + r2.solve_time_s, phase_ms=phase,
+        best_iteration=(r2.best_iteration + n1) if used else res.best_iteration)
+    return combined, Refinement(status=r2.status.value, message=r2.message,
+                                iterations=r2.iterations, modes=tuple(fix.describe()),
+                                used=used), compile_s
 
 
 def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):

@@ -68,7 +68,8 @@ def monopod_iterates():
     from ciscvx_core.canonical import ConvexSubproblem
     from ciscvx_core.config import SolverSettings
     from ciscvx_core.pipeline import build_problem, robot_model
-    settings = SolverSettings(nodes=5, substeps=2)
+    # RK4: two RKF5 steps of ~0.15 s overflow at these naive iterates (see integrator_order)
+    settings = SolverSettings(nodes=5, substeps=2, integrator_order=4)
     model = robot_model('monopod', settings)
     problem = build_problem(bench.forward_task(model), settings, model)
     sub = ConvexSubproblem(problem.layout, problem.groups, SubproblemSettings(

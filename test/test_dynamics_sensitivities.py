@@ -27,18 +27,19 @@ def _interval_data(model, seed):
     return x0, us[0], us[1], 0.08
 
 
-@pytest.mark.parametrize('name', ['monopod', 'biped'])
-def test_interval_sensitivities_match_central_differences(name):
+@pytest.mark.parametrize('name, order', [('monopod', 4), ('biped', 4), ('biped', 5)])
+def test_interval_sensitivities_match_central_differences(name, order):
     model = load_robot(name)
     rhs = D.make_rhs(model, SINE)
     x0, u0, u1, s = _interval_data(model, 7)
     nx, nu = model.nx, model.nu
-    x1, A, B0, B1, S = jax.jit(lambda *a: D.interval_sensitivities(rhs, *a, SUBSTEPS))(
+    x1, A, B0, B1, S = jax.jit(lambda *a: D.interval_sensitivities(rhs, *a, SUBSTEPS, order))(
         x0, u0, u1, s)
     z0 = jnp.concatenate([x0, u0, u1, jnp.array([s])])
 
     def flow(z):
-        return D.rk4_foh(rhs, z[:nx], z[nx:nx + nu], z[nx + nu:nx + 2 * nu], z[-1], SUBSTEPS)
+        return D.rk_foh(rhs, z[:nx], z[nx:nx + nu], z[nx + nu:nx + 2 * nu], z[-1], SUBSTEPS,
+                        order)
 
     eps = 1e-6 * jnp.maximum(1.0, jnp.abs(z0))
     E = jnp.diag(eps)
@@ -63,6 +64,29 @@ def test_integrator_exact_cases():
                                 1.0, 20)
     assert traj.shape == (21, 1)
     assert float(traj[0, 0]) == 1.0 and float(traj[-1, 0]) == pytest.approx(float(x1[0]))
+
+
+@pytest.mark.parametrize('order', [4, 5])
+def test_integrator_order_of_accuracy(order):
+    """On dx/dτ = −x + τ² (FOH cannot hold τ², so the input enters through x), halving the
+    step divides the end-point error by ~2^order: each tableau is the scheme it claims."""
+    def rhs(x, u):
+        return -x + u[0] * u[1]                 # u(τ) = (τ, τ): τ²
+
+    def exact(t):
+        return (2.0 - 2.0 * t + t * t) - np.exp(-t)   # x(0) = 1
+
+    u0, u1 = jnp.zeros(2), jnp.ones(2)
+    errs = [abs(float(D.rk_foh(rhs, jnp.array([1.0]), u0, u1, 1.0, n, order)[0]) - exact(1.0))
+            for n in (4, 8, 16)]
+    rates = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(rates > order - 0.3), rates
+    assert np.all(rates < order + 0.7), rates
+
+
+def test_unknown_integrator_order_is_a_clear_error():
+    with pytest.raises(ValueError, match='order 3'):
+        D.rk_foh(lambda x, u: -x, jnp.array([1.0]), jnp.zeros(1), jnp.zeros(1), 1.0, 2, 3)
 
 
 def test_check_grads_dynamics():

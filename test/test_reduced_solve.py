@@ -13,7 +13,7 @@ import pytest
 
 import ciscvx_core  # noqa: F401  (float64, XLA flags)
 from ciscvx_core.io.tasks import load_task_file
-from ciscvx_core.pipeline import robot_model, solve
+from ciscvx_core.pipeline import build_problem, robot_model, solve
 
 TASK = os.path.join(os.path.dirname(__file__), '..', 'config', 'monopod_reduced.yaml')
 
@@ -39,6 +39,28 @@ def test_reduced_monopod_converges_and_verifies(reduced):
     last = result.history[-1]
     assert last.delta <= settings.delta_min * (1 + 1e-9)
     assert last.J_px <= settings.eps_px and last.J_ep <= settings.eps_ep
+
+
+def test_reduced_monopod_refinement_holds_the_modes_of_algorithm_1(reduced):
+    """Algorithm 1 converged first (its δ went down to δ_min), then the mode-fixed refinement
+    converged at that δ and its iterate is the plan; the modes it held are those of the plan,
+    and a loaded foot neither creeps nor lifts beyond the refinement's bounds between nodes."""
+    task, settings, model, result = reduced
+    ref = result.refinement
+    assert ref is not None and ref.used and ref.status == 'converged', ref
+    n1 = result.iterations - ref.iterations
+    assert n1 > 0 and ref.iterations > 0
+    alg1 = result.history[:n1]
+    assert alg1[0].delta == settings.delta0 and alg1[-1].delta_next <= settings.delta_min
+    assert all(r.rule == 'fixed' and r.delta == alg1[-1].delta_next
+               for r in result.history[n1:])
+    held = np.array([list(m) for m in ref.modes]).T != 'F'          # (N−1, nc)
+    assert np.array_equal(held, result.contact_modes > 0)
+    ver = result.verification
+    scales = build_problem(task, settings, model).scales
+    # fine-grid peaks may exceed the bounds at the RK points only by the inter-sample wiggle
+    assert ver.max_loaded_slip <= 1.25 * settings.refine_slip * scales.velocity
+    assert ver.max_loaded_lift <= 1.25 * settings.refine_lift * scales.length
 
 
 def test_reduced_monopod_finds_a_contact_sequence(reduced):

@@ -75,6 +75,20 @@ def test_converges_to_better_complementary_point():
     assert res.phase_ms['solve'] > 0 and res.solve_time_s > 0
 
 
+def test_fixed_delta_holds_delta_and_ends_by_the_J_criteria():
+    """fixed_delta: no homotopy; every subproblem at delta0, converged once J_px and J_ep meet
+    their tolerances (the product a b then sits at the fixed relaxation delta0 / 2)."""
+    fixed = SETTINGS.replace(delta0=0.02, delta_min=0.02, fixed_delta=True)
+    records = []
+    res = scp.solve(Toy(), np.array([0.5, 0.5]), fixed, callback=records.append)
+    assert res.status == ScpStatus.CONVERGED, res.message
+    assert 'fixed delta=0.02' in res.message
+    assert all(r.delta == 0.02 and r.delta_next == 0.02 and r.rule == 'fixed' for r in records)
+    assert res.J_px <= fixed.eps_px and res.J_ep <= fixed.eps_ep
+    a, b = res.z
+    assert a * b == pytest.approx(0.01, rel=1e-3)
+
+
 def test_step_is_pure_and_matches_solve():
     prob = Toy()
     s0 = scp.init(prob, np.array([0.5, 0.5]), SETTINGS)

@@ -15,7 +15,10 @@ from ciscvx_core.pipeline import build_problem, robot_model
 from ciscvx_core.transcription.sparsity import group_patterns, with_patterns
 from ciscvx_core.transcription.task import make_task
 
-SMALL = dict(nodes=4, substeps=2, verify_substeps=4)
+# RK4 with 2 substeps keeps the random perturbed iterates finite (RKF5 steps of ~0.1 s at such
+# iterates overflow); the closure argument makes the patterns independent of the scheme, and one
+# case checks RKF5 at 5 substeps.
+SMALL = dict(nodes=4, substeps=2, verify_substeps=4, integrator_order=4)
 SAMPLES = 3
 # (robot, terrain kind, settings overrides): restitution != 0 adds v⁻ to theta's row 2, no
 # averaging makes psi's S column structurally zero.
@@ -24,14 +27,15 @@ CASES = [('monopod', 'flat', {}), ('monopod', 'sinusoid', {}), ('biped', 'flat',
          ('monopod', 'flat', dict(restitution=0.5, complementarity_average=0)),
          ('monopod', 'sinusoid', dict(complementarity_endpoints=1)),
          ('biped', 'flat', dict(complementarity_endpoints=1)),
-         ('biped', 'sinusoid', dict(complementarity_endpoints=2))]
+         ('biped', 'sinusoid', dict(complementarity_endpoints=2)),
+         ('biped', 'sinusoid', dict(integrator_order=5, substeps=5))]
 # upper bounds of the kept fraction per group (all terms together): not trivially dense
 MAX_KEPT = dict(dynamics=0.45, impact=0.75, continuity=0.1, theta=0.3, psi=0.5, cc_nonneg=0.25,
                 path=0.5, initial=0.1, goal=0.1, endpoints=0.6)
 
 
 def _problem(robot, kind, overrides):
-    settings = SolverSettings(**SMALL, **overrides)
+    settings = SolverSettings(**{**SMALL, **overrides})
     model = robot_model(robot, settings)
     q0 = np.array(model.default_qpos, dtype=float)
     if kind == 'flat':

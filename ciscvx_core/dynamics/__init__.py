@@ -1,7 +1,8 @@
 """Maximal-coordinate multibody dynamics with contact and impact (paper Sec. II), in JAX."""
 from .contact import ContactKinematics, contact_frames, contact_kinematics, lambda_c, rho_c
 from .impact import ImpactVelocities, impact_map, impact_velocities
-from .integrator import interval_sensitivities, rk4_foh, rk4_foh_trajectory
+from .integrator import (interval_sensitivities, rk4_foh, rk4_foh_trajectory, rk_foh,
+                         rk_foh_trajectory)
 from .kinematics import (contact_jacobian_transpose, contact_jacobians, contact_points,
                          contact_velocities, joint_angles, joint_constraint_bias,
                          joint_constraint_jacobian, joint_constraint_times,
@@ -26,6 +27,7 @@ __all__ = [
     'joint_constraint_bias', 'joint_constraint_jacobian', 'joint_constraint_times',
     'joint_constraint_transpose', 'joint_constraints', 'joint_rates', 'joint_reactions',
     'joint_torques', 'lambda_c', 'make_rhs', 'q_to_qpos', 'qacc_to_mujoco', 'qpos_to_q', 'rho_c',
-    'rk4_foh', 'rk4_foh_trajectory', 'signed_distance', 'smooth_abs', 'smooth_norm', 'smooth_ramp',
+    'rk4_foh', 'rk4_foh_trajectory', 'rk_foh', 'rk_foh_trajectory',
+    'signed_distance', 'smooth_abs', 'smooth_norm', 'smooth_ramp',
     'split_control', 'state_derivative', 'terrain_from_dict', 'terrain_to_dict', 'to_mujoco',
 ]

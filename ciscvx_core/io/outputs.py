@@ -1,4 +1,5 @@
 """``solution.npz`` and ``summary.json`` of a solve (field names are a contract)."""
+import dataclasses
 import json
 import os
 
@@ -39,6 +40,8 @@ def summary_dict(result):
                 contact_modes=result.contact_modes.tolist(),
                 impacts=result.impacts.astype(int).tolist(),
                 verification=result.verification.as_dict(),
+                refinement=(None if result.refinement is None
+                            else dataclasses.asdict(result.refinement)),
                 settings=result.settings.as_dict())
 
 

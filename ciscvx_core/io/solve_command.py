@@ -59,6 +59,11 @@ def run(args):
     print(f'iterations {result.iterations}, solve {result.solve_time_s:.2f} s, compile '
           f'{result.compile_time_s:.2f} s, final time {result.final_time_s:.3f} s, '
           f'torque cost {result.torque_cost:.4g} N²m²s')
+    ref = result.refinement
+    if ref is not None:
+        print(f'mode-fixed refinement: {ref.status} after {ref.iterations} iterations'
+              f'{"" if ref.used else " (not used)"}; modes per contact (F flight, S stick, '
+              f'L slide): {", ".join(ref.modes)}')
     print(f'verification: {v.report}')
     print('wrote: ' + ', '.join(paths))
     return 0 if result.valid else 1

@@ -46,7 +46,7 @@ Two numerical readings, both settings (``ScpSettings.homotopy_floor_px``,
 import math
 from dataclasses import dataclass
 
-BISECT, HOLD, SHRINK = 'bisect', 'hold', 'shrink'
+BISECT, HOLD, SHRINK, FIXED = 'bisect', 'hold', 'shrink', 'fixed'
 
 
 @dataclass(frozen=True)
@@ -139,6 +139,12 @@ class HomotopyHistory:
         ``delta_min`` (the clamp) as in :func:`next_delta`."""
         up = next_delta(self.J_px, self.J_ep, self.delta, J_px_new, J_ep_new, n_stall, alpha,
                         floor_px, floor_ep, delta_min)
+        return (HomotopyHistory(self.J_px + (float(J_px_new),), self.J_ep + (float(J_ep_new),),
+                                self.delta + (up.delta,), self.rules + (up.rule,)), up)
+
+    def hold(self, J_px_new: float, J_ep_new: float) -> tuple:
+        """Append iterate j + 1 with delta unchanged (a fixed-delta run, no Algorithm 1)."""
+        up = DeltaUpdate(self.delta[-1], FIXED, self.j, self.j)
         return (HomotopyHistory(self.J_px + (float(J_px_new),), self.J_ep + (float(J_ep_new),),
                                 self.delta + (up.delta,), self.rules + (up.rule,)), up)
 

@@ -134,7 +134,8 @@ def init(problem: ScpProblem, z0: np.ndarray, settings: ScpSettings = None) -> S
     state = ScpState(settings=settings, subproblem=sub, z=z0, z0=z0,
                      homotopy=HomotopyHistory.start(settings.delta0), best_z=z0,
                      t_start=time.perf_counter())
-    if state.homotopy.done(settings.eps_px, settings.eps_ep, settings.delta_min):
+    if (not settings.fixed_delta
+            and state.homotopy.done(settings.eps_px, settings.eps_ep, settings.delta_min)):
         return _finish(state, ScpStatus.CONVERGED, 'converged at initialization')
     return state
 
@@ -194,9 +195,14 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
         return _finish(state, ScpStatus.NUMERICAL_ERROR,
                        f'subproblem of iteration {j + 1} returned non-finite values',
                        phase_ms=phase)
-    homotopy, up = state.homotopy.advance(
-        res.J_px, res.J_ep, s.n_stall, s.alpha, s.homotopy_floor_px, s.homotopy_floor_ep,
-        s.delta_min if s.clamp_delta else None)
+    if s.fixed_delta:
+        homotopy, up = state.homotopy.hold(res.J_px, res.J_ep)
+        done = res.J_px <= s.eps_px and res.J_ep <= s.eps_ep
+    else:
+        homotopy, up = state.homotopy.advance(
+            res.J_px, res.J_ep, s.n_stall, s.alpha, s.homotopy_floor_px, s.homotopy_floor_ep,
+            s.delta_min if s.clamp_delta else None)
+        done = homotopy.done(s.eps_px, s.eps_ep, s.delta_min)
     rec = IterationRecord(j + 1, delta_j, res.J_px, res.J_ep, res.cost, status_str, ms, elapsed,
                           delta_next=up.delta, rule=up.rule, M=up.M, objective=res.objective,
                           sub_iterations=res.iterations, inaccurate=res.inaccurate,
@@ -209,11 +215,12 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
         best = dict(best_z=z, best_iteration=j + 1, best_key=key)
     new = dataclasses.replace(state, z=z, homotopy=homotopy, records=state.records + (rec,),
                               phase_ms=phase, **best)
-    if homotopy.done(s.eps_px, s.eps_ep, s.delta_min):
+    if done:
+        at = (f'fixed delta={up.delta:.3g}' if s.fixed_delta
+              else f'delta={up.delta:.3g} <= {s.delta_min:g}')
         return _finish(new, ScpStatus.CONVERGED,
                        f'converged after {j + 1} iterations: J_px={res.J_px:.3g} <= '
-                       f'{s.eps_px:g}, J_ep={res.J_ep:.3g} <= {s.eps_ep:g}, delta='
-                       f'{up.delta:.3g} <= {s.delta_min:g}',
+                       f'{s.eps_px:g}, J_ep={res.J_ep:.3g} <= {s.eps_ep:g}, {at}',
                        best_z=z, best_iteration=j + 1, best_key=key)
     if j + 1 >= s.max_iterations:
         return _finish(new, ScpStatus.MAX_ITERATIONS,

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from .. import dynamics as dyn
-from ..dynamics.integrator import interval_sensitivities, rk4_foh, rk4_foh_trajectory
+from ..dynamics.integrator import interval_sensitivities, rk_foh, rk_foh_trajectory
 from . import nodes
 from .augmented import N_CC, AugmentedLayout, augmented_rhs, interval_integrands
 
@@ -33,8 +33,8 @@ def _bind(model, kind, sc, params):
     return terrain, replace(sc, t_nominal=params['t_nominal'])
 
 
-def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, lambda_switch,
-                  endpoints, params, Xm, Xp, U, S, Phi, Gam, delta):
+def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, lambda_switch,
+                  endpoints, stance, params, Xm, Xp, U, S, Phi, Gam, delta):
     """Values and Jacobians of every nonconvex constraint of (17) at one iterate.
 
     The math is written for one interval / one node (``augmented.py``, ``nodes.py``) and vmapped
@@ -44,7 +44,8 @@ def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, lambda_s
     '<group>/<term>': (K, r, w)}`` for the groups of ``problem.py``. ``cc_average``: the
     integral cross-complementarity compares interval averages (see ``nodes.psi``);
     ``weight_lambda`` weights its ∫|λ|~ argument (switched on late in the homotopy when
-    ``lambda_switch`` > 0, see ``nodes.psi``).
+    ``lambda_switch`` > 0, see ``nodes.psi``). ``stance``: also the mode-fixed stance rows
+    (``nodes.stance_rows``) at every RK point, masked by ``params['stance_mask'] (N−1, nc)``.
     """
     terrain, sc = _bind(model, kind, sc, params)
     nq, nx, nc = model.nq, model.nx, model.n_contacts
@@ -52,7 +53,7 @@ def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, lambda_s
     rhs = partial(augmented_rhs, model, terrain, sc)
 
     def one_interval(x0, u0, u1, s):
-        return interval_sensitivities(rhs, x0, u0, u1, s, substeps)
+        return interval_sensitivities(rhs, x0, u0, u1, s, substeps, order)
 
     x1, A, B0, B1, Sv = jax.vmap(one_interval)(Xp[:-1], U[:, 0], U[:, 1], S)
     out = {'dynamics/value': Xm[1:] - x1,
@@ -75,13 +76,14 @@ def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, lambda_s
     out['theta/0'], out['theta/1'], out['theta/3'] = jth[0], jth[1], jth[3]
     out['theta/2'] = jth[2].reshape(jth[2].shape[:2] + (2 * nc,))
 
-    def psi(y_next, y_start, s):
+    def psi(y_next, y_start, s, branch):
         scale = sc.t_nominal / s if cc_average else 1.0
-        return nodes.psi(nc, y_next, y_start, delta, scale, weight_lambda, lambda_switch)
+        return nodes.psi(nc, y_next, y_start, delta, scale, weight_lambda, lambda_switch,
+                         branch, params['cc_eps'])
 
-    yn, ys = Xm[1:, aug.cc], Xp[:-1, aug.cc]
-    jpsi = jax.vmap(jax.jacfwd(psi, argnums=(0, 1, 2)))(yn, ys, S)
-    out['psi/value'] = jax.vmap(psi)(yn, ys, S)
+    yn, ys, br = Xm[1:, aug.cc], Xp[:-1, aug.cc], params['cc_branch']
+    jpsi = jax.vmap(jax.jacfwd(psi, argnums=(0, 1, 2)))(yn, ys, S, br)
+    out['psi/value'] = jax.vmap(psi)(yn, ys, S, br)
     out['psi/0'], out['psi/1'] = jpsi[0], jpsi[1]
     out['psi/2'] = jpsi[2][..., None]
 
@@ -101,6 +103,33 @@ def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, lambda_s
         out['endpoints/value'] = jax.vmap(ends)(xs_, u01_, xe_)
         out['endpoints/0'], out['endpoints/1'], out['endpoints/2'] = jen
 
+    if stance:
+        h_f = sc.smooth * sc.force
+
+        def lam_points(x0, u0, u1, s):
+            xs = rk_foh_trajectory(rhs, x0, u0, u1, s, substeps, order)[:, :nx]
+            tau = jnp.linspace(0.0, 1.0, substeps + 1)[:, None]
+            us = (1.0 - tau) * u0 + tau * u1
+
+            def lam_sd(x, u):
+                _, phi, gamma = dyn.split_control(model, u)
+                ck = dyn.contact_kinematics(model, terrain, x[:nq], x[nq:])
+                return (dyn.lambda_c(ck.vt, phi[:, 0], gamma, h_f) / sc.velocity,
+                        ck.sd / sc.length)
+            return jax.vmap(lam_sd)(xs, us)                    # 2 × (substeps + 1, nc)
+
+        def slip(x0, u01, s, mask):
+            u = u01.reshape(2, -1)
+            x0t = jnp.concatenate([x0, jnp.zeros(aug.ny, x0.dtype)])
+            lam, sd = lam_points(x0t, u[0], u[1], s)
+            return nodes.stance_rows(lam, sd, mask, params['stance_eps'], params['stance_lift'])
+
+        xs_, u01_ = Xp[:-1, :nx], U.reshape(U.shape[0], -1)
+        jst = jax.vmap(jax.jacfwd(slip, argnums=(0, 1, 2)))(xs_, u01_, S, params['stance_mask'])
+        out['stance/value'] = jax.vmap(slip)(xs_, u01_, S, params['stance_mask'])
+        out['stance/0'], out['stance/1'] = jst[0], jst[1]
+        out['stance/2'] = jst[2][..., None]
+
     def goal_fn(x):
         return nodes.goal_residual(model, x, params['goal_q'], params['mask_q'],
                                    params['goal_v'], params['mask_v'])
@@ -109,25 +138,25 @@ def linearize_all(model, kind, sc, substeps, cc_average, weight_lambda, lambda_s
     return out
 
 
-def aux_increments(model, kind, sc, substeps, params, X0, U, S):
+def aux_increments(model, kind, sc, substeps, order, params, X0, U, S):
     """Auxiliary-state increments of each interval from zero, ``(N−1, ny)`` (initial guess)."""
     terrain, sc = _bind(model, kind, sc, params)
     rhs = partial(augmented_rhs, model, terrain, sc)
     nx = model.nx
 
     def inc(x0, u0, u1, s):
-        return rk4_foh(rhs, x0.at[nx:].set(0.0), u0, u1, s, substeps)[nx:]
+        return rk_foh(rhs, x0.at[nx:].set(0.0), u0, u1, s, substeps, order)[nx:]
     return jax.vmap(inc)(X0, U[:, 0], U[:, 1], S)
 
 
-def dense(model, kind, sc, substeps, params, X0, U, S):
+def dense(model, kind, sc, substeps, order, params, X0, U, S):
     """Every substep state of each interval ``(N−1, substeps+1, nx̃)`` and the FOH controls at
-    the same instants ``(N−1, substeps+1, nu)``."""
+    the same instants ``(N−1, substeps+1, nu)``, with the RK scheme of ``order``."""
     terrain, sc = _bind(model, kind, sc, params)
     rhs = partial(augmented_rhs, model, terrain, sc)
 
     def one(x0, u0, u1, s):
-        xs = rk4_foh_trajectory(rhs, x0, u0, u1, s, substeps)
+        xs = rk_foh_trajectory(rhs, x0, u0, u1, s, substeps, order)
         tau = jnp.linspace(0.0, 1.0, substeps + 1)[:, None]
         return xs, (1.0 - tau) * u0 + tau * u1
     return jax.vmap(one)(X0, U[:, 0], U[:, 1], S)
@@ -210,22 +239,29 @@ def link_segment_points(model):
 
 
 def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True,
-                weight_lambda=1.0, lambda_switch=0.0, endpoints=0):
-    """The jitted kernels for this structure, built once per process (thread-safe)."""
+                weight_lambda=1.0, lambda_switch=0.0, endpoints=0, stance=False, order=4):
+    """The jitted kernels for this structure, built once per process (thread-safe).
+
+    ``order``: the RK scheme of the transcription (``dynamics.integrator``); the verification
+    re-integrates with classical RK4 on ``verify_substeps`` whatever it is (an independent
+    reference).
+    """
     key = (id(model), kind, sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, int(substeps),
            int(verify_substeps), bool(cc_average), float(weight_lambda), float(lambda_switch),
-           int(endpoints))
+           int(endpoints), bool(stance), int(order))
     with _LOCK:
         k = _CACHE.get(key)
         if k is None:
             args = (model, kind, sc)
             k = Kernels(
-                linearize=jax.jit(partial(linearize_all, *args, int(substeps),
+                linearize=jax.jit(partial(linearize_all, *args, int(substeps), int(order),
                                           bool(cc_average), float(weight_lambda),
-                                          float(lambda_switch), int(endpoints))),
-                aux_increments=jax.jit(partial(aux_increments, *args, int(substeps))),
-                dense=jax.jit(partial(dense, *args, int(substeps))),
-                dense_verify=jax.jit(partial(dense, *args, int(verify_substeps))),
+                                          float(lambda_switch), int(endpoints),
+                                          bool(stance))),
+                aux_increments=jax.jit(partial(aux_increments, *args, int(substeps),
+                                               int(order))),
+                dense=jax.jit(partial(dense, *args, int(substeps), int(order))),
+                dense_verify=jax.jit(partial(dense, *args, int(verify_substeps), 4)),
                 pointwise=jax.jit(partial(pointwise, *args, link_segment_points(model))),
                 verification_points=jax.jit(partial(verification_points, *args)))
             _CACHE[key] = (model, k)   # keep the model alive so its id stays unique

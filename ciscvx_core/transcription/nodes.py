@@ -53,7 +53,8 @@ def theta(model, terrain, sc, x_minus, v_plus, Phi, Gam, delta):
     return rows.reshape(-1)
 
 
-def psi(nc, y_next_minus, y_plus, delta, scale=1.0, weight_lambda=1.0, lambda_switch=0.0):
+def psi(nc, y_next_minus, y_plus, delta, scale=1.0, weight_lambda=1.0, lambda_switch=0.0,
+        branch=None, eps=0.0):
     """Relaxed integral cross-complementarity Ψ^δ ≤ 0 over one interval, ``(3 nc,)``.
 
     ``y_next_minus, y_plus (5 nc,)`` are the cross-complementarity states at the end and start of
@@ -69,13 +70,22 @@ def psi(nc, y_next_minus, y_plus, delta, scale=1.0, weight_lambda=1.0, lambda_sw
     sharpening the kink that the RK substeps would have to resolve. ``lambda_switch`` δ_w > 0
     makes the weight switch on late in the homotopy, w(δ) = clip(δ_w/δ, 1, weight_lambda), with
     the traced δ (no recompile per δ): the early iterates see w = 1.
+
+    ``branch (3 nc,)`` (traced, same row order; None = all 0) fixes a pair on one side of its
+    complementarity, for the mode-fixed refinement (``transcription.modes``): 0 keeps FB^δ,
+    1 writes the row ``a − ε ≤ 0`` and 2 the row ``b − ε ≤ 0`` with ``a, b`` the pair's two
+    (weighted, averaged) integrals and ``ε = eps`` — the relaxed path-constraint form (13) of
+    the side that must vanish. The rows depend on the same variables in every case, so the
+    sparsity pattern does not change.
     """
     d = ((y_next_minus - y_plus) * scale).reshape(nc, N_CC)
     d = d.at[:, CC_LAMBDA].multiply(lambda_weight(delta, weight_lambda, lambda_switch))
-    rows = jnp.stack([dyn.fischer_burmeister(d[:, CC_PHI], d[:, CC_SD], delta),
-                      dyn.fischer_burmeister(d[:, CC_PHI], d[:, CC_LAMBDA], delta),
-                      dyn.fischer_burmeister(d[:, CC_GAMMA], d[:, CC_RHO], delta)], axis=-1)
-    return rows.reshape(-1)
+    a = jnp.stack([d[:, CC_PHI], d[:, CC_PHI], d[:, CC_GAMMA]], axis=-1).reshape(-1)
+    b = jnp.stack([d[:, CC_SD], d[:, CC_LAMBDA], d[:, CC_RHO]], axis=-1).reshape(-1)
+    rows = dyn.fischer_burmeister(a, b, delta)
+    if branch is None:
+        return rows
+    return jnp.where(branch == 1, a - eps, jnp.where(branch == 2, b - eps, rows))
 
 
 def endpoint_pair_count(mode):
@@ -105,6 +115,22 @@ def endpoint_pairs(cc_start, cc_end, delta, weight=1.0, all_pairs=True):
         else:
             rows.append(lam)
     return jnp.stack(rows, axis=-1).reshape(-1)
+
+
+def stance_rows(lam, sd, mask, eps_lam, eps_sd):
+    """Mode-fixed stance rows at the RK points of one interval, ``(3 P nc,)``.
+
+    ``lam (P, nc)`` is λ (eq. 4a) over V̄ and ``sd (P, nc)`` the signed distance over L̄ at the
+    P substep points of the interval; ``mask (nc,)`` is 1 for the contacts the refinement holds
+    in contact on this interval (0 leaves the rows inactive: ``−ε ≤ 0``). Rows, blockwise:
+    ``m λ − ε_λ ≤ 0``, ``−m λ − ε_λ ≤ 0`` (max dissipation (4a) pointwise, |λ| ≤ ε_λ) and
+    ``m sd − ε_sd ≤ 0`` (the foot stays on the ground; sd ≥ 0 is the path constraint). Linear
+    in λ and sd, so the linearized set is not degenerate at λ = 0 as the smooth |λ|~ of the
+    integral pair is, and it holds at every instant the integrator sees, not on average.
+    """
+    m = mask[None, :]
+    return jnp.concatenate([m * lam - eps_lam, -m * lam - eps_lam, m * sd - eps_sd],
+                           axis=0).reshape(-1)
 
 
 def lambda_weight(delta, weight_lambda=1.0, lambda_switch=0.0):

@@ -56,7 +56,7 @@ class CitoProblem:
     sparsity pattern, the jitted linearization. ``settings`` is a ``SolverSettings``.
     """
 
-    def __init__(self, model, task, settings):
+    def __init__(self, model, task, settings, stance=False):
         self.model, self.task, self.settings = model, task, settings
         self.terrain = task.terrain
         N = self.N = int(settings.nodes)
@@ -74,7 +74,12 @@ class CitoProblem:
                            wavelength=float(task.terrain.wavelength),
                            t_nominal=float(sc.t_nominal),
                            goal_q=np.nan_to_num(task.goal_qpos), mask_q=mask_q,
-                           goal_v=np.nan_to_num(task.goal_qvel), mask_v=mask_v)
+                           goal_v=np.nan_to_num(task.goal_qvel), mask_v=mask_v,
+                           cc_branch=np.zeros((N - 1, 3 * nc)), cc_eps=float(settings.eps_path),
+                           stance_mask=np.zeros((N - 1, nc)),
+                           stance_eps=float(settings.refine_slip),
+                           stance_lift=float(settings.refine_lift))
+        self.stance = bool(stance)
 
         # --- variable scaling (Sec. VI): physical = scale * scaled
         ang = np.tile([sc.length, sc.length, 1.0], model.n_links)
@@ -129,6 +134,12 @@ class CitoProblem:
             rows = 2 * endpoint_pair_count(settings.complementarity_endpoints) * nc
             groups.append(LinearizedInequality(
                 'endpoints', N - 1, rows, (iXp[:-1, :nx], iU.reshape(N - 1, 2 * nu), iXm[1:, :nx]),
+                row_scale=settings.row_scale_complementarity))
+        if self.stance:
+            # mode-fixed refinement: |λ| ≤ ε_λ, sd ≤ ε_sd at every RK point of a stance interval
+            rows = 3 * (int(settings.substeps) + 1) * nc
+            groups.append(LinearizedInequality(
+                'stance', N - 1, rows, (iXp[:-1, :nx], iU.reshape(N - 1, 2 * nu), iS[:, None]),
                 row_scale=settings.row_scale_complementarity))
         eye = np.eye(ncc)
         groups.append(LinearInequality(
@@ -195,7 +206,8 @@ class CitoProblem:
                                    bool(settings.complementarity_average),
                                    float(settings.complementarity_weight_lambda),
                                    float(settings.complementarity_weight_switch),
-                                   int(settings.complementarity_endpoints))
+                                   int(settings.complementarity_endpoints), self.stance,
+                                   int(settings.integrator_order))
         self._sub = None
 
     # -- scales of MuJoCo coordinates for the goal rows

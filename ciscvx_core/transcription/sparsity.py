@@ -23,9 +23,10 @@ Dependency facts used throughout (planar maximal coordinates, constant M):
   penetration state (all signed distances), the joint-limit state (the pitches of limited joints;
   identically zero without limits) and the cost state (τ). Nothing depends on y.
 
-The state-transition pattern of an RK4 interval is then the reflexive-transitive closure of the
-continuous-time dependency graph of ``x̃̇ = s (f, Ω/T̄)`` (any number of RK4 stages reaches at most
-the closure), and the control and dilation patterns follow by one more step.
+The state-transition pattern of an RK interval is then the reflexive-transitive closure of the
+continuous-time dependency graph of ``x̃̇ = s (f, Ω/T̄)`` (any number of explicit RK stages, RK4's
+or RKF5's, reaches at most the closure), and the control and dilation patterns follow by one more
+step.
 """
 import dataclasses
 

@@ -1,0 +1,103 @@
+"""Mode-fixed refinement: the branch rows of Ψ, the stance rows, the mode reading, and their
+Jacobians (central differences) in a refinement problem."""
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import ciscvx_core  # noqa: F401  (float64, XLA flags)
+from ciscvx_core.config import ScpSettings, SolverSettings
+from ciscvx_core.dynamics import fischer_burmeister
+from ciscvx_core.pipeline import build_problem, robot_model
+from ciscvx_core.transcription import nodes
+from ciscvx_core.transcription.augmented import N_CC
+from ciscvx_core.transcription.modes import mode_fix
+from ciscvx_core.transcription.task import make_task
+
+
+def test_psi_branch_codes_select_fb_or_one_side():
+    """Code 0 keeps FB^δ(a, b); 1 gives a − ε, 2 gives b − ε (two contacts, three pairs)."""
+    rng = np.random.default_rng(0)
+    y0, y1 = (jnp.asarray(rng.uniform(lo, lo + 1, 2 * N_CC)) for lo in (0, 1))
+    d = np.asarray(y1 - y0).reshape(2, N_CC)
+    a = np.stack([d[:, 0], d[:, 0], d[:, 3]], -1).reshape(-1)
+    b = np.stack([d[:, 1], d[:, 2], d[:, 4]], -1).reshape(-1)
+    delta, eps = 0.3, 1e-4
+    fb = np.asarray(fischer_burmeister(a, b, delta))
+    np.testing.assert_allclose(nodes.psi(2, y1, y0, delta), fb, rtol=1e-12)
+    branch = np.array([0, 1, 2, 2, 1, 0])
+    rows = np.asarray(nodes.psi(2, y1, y0, delta, branch=branch, eps=eps))
+    expect = np.where(branch == 1, a - eps, np.where(branch == 2, b - eps, fb))
+    np.testing.assert_allclose(rows, expect, rtol=1e-12)
+
+
+def test_stance_rows_bound_lambda_both_ways_and_the_lift_and_vanish_when_masked():
+    lam = np.array([[0.004, -0.001], [-0.006, 0.0], [0.001, 0.02]])     # (P=3, nc=2)
+    sd = np.array([[0.0, 0.1], [0.002, 0.2], [0.0005, 0.3]])
+    rows = np.asarray(nodes.stance_rows(lam, sd, np.array([1.0, 0.0]), 0.003, 0.001))
+    rows = rows.reshape(3, 3, 2)
+    np.testing.assert_allclose(rows[0, :, 0], lam[:, 0] - 0.003)
+    np.testing.assert_allclose(rows[1, :, 0], -lam[:, 0] - 0.003)
+    np.testing.assert_allclose(rows[2, :, 0], sd[:, 0] - 0.001)
+    assert np.all(rows[:2, :, 1] == -0.003) and np.all(rows[2, :, 1] == -0.001), \
+        'a masked contact adds only satisfied rows'
+    assert (rows[:2, :, 0].max(axis=0) > 0).tolist() == [True, True, False]
+    assert (rows[2, :, 0] > 0).tolist() == [False, True, False]
+
+
+def test_fixed_delta_settings():
+    s = ScpSettings(delta0=1e-3, delta_min=1e-3, fixed_delta=True)
+    assert s.fixed_delta
+    with pytest.raises(ValueError, match='delta_min'):
+        ScpSettings(delta0=1e-3, delta_min=1e-3)
+
+
+@pytest.fixture(scope='module')
+def refinement_problem():
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12)
+    model = robot_model('monopod', settings)
+    goal = np.full(model.nq_mj, np.nan)
+    goal[0] = model.default_qpos[0] + 0.3
+    task = make_task(model, terrain={'kind': 'flat'}, initial_qpos=model.default_qpos,
+                     goal_qpos=goal, t_min=0.4, t_max=1.0)
+    return build_problem(task, settings, model, stance=True)
+
+
+def test_mode_fix_reads_flight_stick_and_slide(refinement_problem):
+    p = refinement_problem
+    sol = p.layout.unpack(p.initial_guess())
+    aug, S = p.aug, sol['S']
+    avg = np.array([[1.0, 0.0, 1e-4, 0.0, 0.9],     # loaded, sticking (γ = 0)
+                    [1e-5, 0.02, 0.5, 0.1, 1e-5],   # flight: φ ≈ 0, the foot moves
+                    [0.8, 0.0, 1e-4, 0.2, 1e-5]])   # loaded, sliding on the cone (ρ ≈ 0)
+    y = np.zeros((p.N, N_CC))
+    y[1:] = np.cumsum(avg * (S / p.scales.t_nominal)[:, None], axis=0)
+    sol['Xm'][:, aug.cc] = y
+    sol['Xp'][:, aug.cc] = y
+    fix = mode_fix(p, sol)
+    assert fix.describe() == ['SFL']
+    assert fix.contact[:, 0].tolist() == [True, False, True]
+    # (φ, sd), (φ, λ), (γ, ρ) per interval
+    assert fix.branch.tolist() == [[2, 0, 1], [1, 1, 2], [2, 0, 2]]
+    # a load below refine_min_load, or a foot partly lifted (avg sd > avg φ), reads as flight
+    assert mode_fix(p, sol, min_load=0.9).describe() == ["SFF"]
+
+
+def test_refinement_rows_match_central_differences(refinement_problem):
+    """The branch rows of Ψ and the stance rows: Jacobians against central differences."""
+    p = refinement_problem
+    rng = np.random.default_rng(4)
+    p.params['cc_branch'] = rng.integers(0, 3, p.params['cc_branch'].shape).astype(float)
+    p.params['stance_mask'] = np.ones_like(p.params['stance_mask'])
+    z = p.initial_guess() + 1e-2 * p.layout.scale * rng.standard_normal(p.layout.n)
+    lin = p.linearize(z, 0.05)
+    groups = {g.name: g for g in p.groups}
+    for name in ('psi', 'stance'):
+        dz = rng.standard_normal(p.layout.n) * p.layout.scale
+        h = 1e-6
+        fd = (p.linearize(z + h * dz, 0.05).data[name].value
+              - p.linearize(z - h * dz, 0.05).data[name].value) / (2 * h)
+        pred = sum(np.einsum('krw,kw->kr', lin.data[name].jac[i], dz[t.cols])
+                   for i, t in enumerate(groups[name].terms))
+        scale = np.abs(fd).max()
+        assert scale > 0, name
+        assert np.abs(fd - pred).max() <= 1e-6 * scale, name
