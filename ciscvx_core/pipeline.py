@@ -199,6 +199,8 @@ def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):
         problem = build_problem(task, settings, model)
         z0 = problem.initial_guess()
         problem.linearize(z0, settings.delta0)
+        if settings.refine_modes:      # the refinement's kernel (with the stance rows)
+            build_problem(task, settings, model, stance=True).linearize(z0, settings.delta0)
         sol = problem.layout.unpack(z0)
         fine_trajectory(problem, sol)
         verify(problem, sol)
