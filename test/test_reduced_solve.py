@@ -6,12 +6,14 @@ its own criteria, every continuous-time check of the verification holds between 
 contact sequence found by the solver has flight, sustained contact and an impact, and the plan
 replayed by our own dynamics ends at the goal.
 """
+import json
 import os
 
 import numpy as np
 import pytest
 
 import ciscvx_core  # noqa: F401  (float64, XLA flags)
+from ciscvx_core.io.outputs import summary_dict
 from ciscvx_core.io.tasks import load_task_file
 from ciscvx_core.pipeline import build_problem, robot_model, solve
 
@@ -54,6 +56,10 @@ def test_reduced_monopod_refinement_holds_the_modes_of_algorithm_1(reduced):
     assert alg1[0].delta == settings.delta0 and alg1[-1].delta_next <= settings.delta_min
     assert all(r.rule == 'fixed' and r.delta == alg1[-1].delta_next
                for r in result.history[n1:])
+    summary = summary_dict(result)['refinement']
+    assert summary == dict(status='converged', message=ref.message, iterations=ref.iterations,
+                           modes=tuple(ref.modes), used=True)
+    assert json.loads(json.dumps(summary))['modes'] == list(ref.modes)
     held = np.array([list(m) for m in ref.modes]).T != 'F'          # (N−1, nc)
     assert np.array_equal(held, result.contact_modes > 0)
     ver = result.verification

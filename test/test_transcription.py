@@ -136,6 +136,7 @@ def test_small_solve_reports_honestly_and_writes_the_contract(small, tmp_path):
                 'J_px', 'J_ep', 'cost', 'final_time_s', 'verification'):
         assert key in summary, key
     assert summary['status'] == 'max_iterations' and summary['iterations'] == 3
+    assert summary['refinement'] is None, 'the refinement runs only after Algorithm 1 converged'
     assert set(summary['verification']) >= {'passed', 'max_penetration', 'max_shooting_defect'}
     npz = np.load(paths[1])
     assert list(npz['joint_names']) == list(model.joint_names)
