@@ -106,8 +106,11 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
     if stance:
         h_f = sc.smooth * sc.force
 
+        def physical_rhs(x, u):          # y never feeds back: integrate (q, v) alone
+            return dyn.state_derivative(model, terrain, x, u)
+
         def lam_points(x0, u0, u1, s):
-            xs = rk_foh_trajectory(rhs, x0, u0, u1, s, substeps, order)[:, :nx]
+            xs = rk_foh_trajectory(physical_rhs, x0, u0, u1, s, substeps, order)
             tau = jnp.linspace(0.0, 1.0, substeps + 1)[:, None]
             us = (1.0 - tau) * u0 + tau * u1
 
@@ -120,8 +123,7 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
 
         def slip(x0, u01, s, mask):
             u = u01.reshape(2, -1)
-            x0t = jnp.concatenate([x0, jnp.zeros(aug.ny, x0.dtype)])
-            lam, sd = lam_points(x0t, u[0], u[1], s)
+            lam, sd = lam_points(x0, u[0], u[1], s)
             return nodes.stance_rows(lam, sd, mask, params['stance_eps'], params['stance_lift'])
 
         xs_, u01_ = Xp[:-1, :nx], U.reshape(U.shape[0], -1)
