@@ -33,6 +33,12 @@ def _bind(model, kind, sc, params):
     return terrain, replace(sc, t_nominal=params['t_nominal'])
 
 
+def _foh_points(u0, u1, substeps):
+    """The first-order-hold controls at the RK substep instants, ``(substeps + 1, nu)``."""
+    tau = jnp.linspace(0.0, 1.0, substeps + 1)[:, None]
+    return (1.0 - tau) * u0 + tau * u1
+
+
 def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, lambda_switch,
                   endpoints, stance, params, Xm, Xp, U, S, Phi, Gam, delta):
     """Values and Jacobians of every nonconvex constraint of (17) at one iterate.
@@ -111,24 +117,23 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
 
         def lam_points(x0, u0, u1, s):
             xs = rk_foh_trajectory(physical_rhs, x0, u0, u1, s, substeps, order)
-            tau = jnp.linspace(0.0, 1.0, substeps + 1)[:, None]
-            us = (1.0 - tau) * u0 + tau * u1
 
             def lam_sd(x, u):
                 _, phi, gamma = dyn.split_control(model, u)
                 ck = dyn.contact_kinematics(model, terrain, x[:nq], x[nq:])
                 return (dyn.lambda_c(ck.vt, phi[:, 0], gamma, h_f) / sc.velocity,
                         ck.sd / sc.length)
-            return jax.vmap(lam_sd)(xs, us)                    # 2 × (substeps + 1, nc)
+            return jax.vmap(lam_sd)(xs, _foh_points(u0, u1, substeps))   # 2 × (P, nc)
 
-        def slip(x0, u01, s, mask):
+        def stance_fn(x0, u01, s, mask):
             u = u01.reshape(2, -1)
             lam, sd = lam_points(x0, u[0], u[1], s)
             return nodes.stance_rows(lam, sd, mask, params['stance_eps'], params['stance_lift'])
 
         xs_, u01_ = Xp[:-1, :nx], U.reshape(U.shape[0], -1)
-        jst = jax.vmap(jax.jacfwd(slip, argnums=(0, 1, 2)))(xs_, u01_, S, params['stance_mask'])
-        out['stance/value'] = jax.vmap(slip)(xs_, u01_, S, params['stance_mask'])
+        mask = params['stance_mask']
+        jst = jax.vmap(jax.jacfwd(stance_fn, argnums=(0, 1, 2)))(xs_, u01_, S, mask)
+        out['stance/value'] = jax.vmap(stance_fn)(xs_, u01_, S, mask)
         out['stance/0'], out['stance/1'] = jst[0], jst[1]
         out['stance/2'] = jst[2][..., None]
 
@@ -158,9 +163,8 @@ def dense(model, kind, sc, substeps, order, params, X0, U, S):
     rhs = partial(augmented_rhs, model, terrain, sc)
 
     def one(x0, u0, u1, s):
-        xs = rk_foh_trajectory(rhs, x0, u0, u1, s, substeps, order)
-        tau = jnp.linspace(0.0, 1.0, substeps + 1)[:, None]
-        return xs, (1.0 - tau) * u0 + tau * u1
+        return (rk_foh_trajectory(rhs, x0, u0, u1, s, substeps, order),
+                _foh_points(u0, u1, substeps))
     return jax.vmap(one)(X0, U[:, 0], U[:, 1], S)
 
 
