@@ -168,6 +168,8 @@ SOLVER_SETTINGS = {
     'refine_min_load': Setting(float, 0.0, 1e3, 'refinement: an interval whose average normal '
                                'force is below this (times m g) is held in flight'),
     'refine_max_iterations': Setting(int, 1, 1000000, 'refinement: SCP iteration limit'),
+    'refine_eps_px': Setting(float, 0.0, 1e6, 'refinement: tolerance on J_px (0: eps_px); its '
+                             'J_ep tolerance is eps_ep'),
     'w_torque': Setting(float, 0.0, 1e6, 'weight of the cumulative squared joint torques'),
     'w_time': Setting(float, 0.0, 1e6, 'weight of the final time'),
     # SCP and Algorithm 1
@@ -232,6 +234,7 @@ class SolverSettings:
     refine_lift: float = 3e-3
     refine_min_load: float = 0.05
     refine_max_iterations: int = 300
+    refine_eps_px: float = 0.0
     w_torque: float = 1.0
     w_time: float = 0.0
     w_px: float = ScpSettings.w_px

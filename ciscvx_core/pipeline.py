@@ -98,16 +98,19 @@ class Refinement:
     used: bool
 
 
-def solve(task, settings=None, *, model=None, callback=None, should_stop=None):
+def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
+          reference=None):
     """Solve ``task`` (a validated ``Task``) with CI-SCvx; returns a :class:`SolveResult`.
 
     ``callback(IterationRecord)`` runs after every SCP iteration; ``should_stop()`` is polled
-    between iterations (cancel, time limits).
+    between iterations (cancel, time limits). ``reference``: an optional
+    ``transcription.reference.ReferenceMotion`` to start from instead of the naive guess
+    (``CitoProblem.initial_guess``); a bad one raises ValueError before any solve.
     """
     settings = settings or SolverSettings()
     problem = build_problem(task, settings, model)
     t0 = time.perf_counter()
-    z0 = problem.initial_guess()
+    z0 = problem.initial_guess(reference=reference)
     problem.warmup(z0)                                 # jit compile or persistent-cache load
     compile_s = time.perf_counter() - t0               # kernels of the guess and linearization
     res = scp.solve(problem, z0, settings.scp(), callback=callback, should_stop=should_stop)
@@ -156,7 +159,8 @@ def _refine(problem, res, callback=None, should_stop=None):
     if s.time_limit_s > 0:
         limit = max(s.time_limit_s - res.solve_time_s, 1e-3)
     ps = s.scp().replace(delta0=res.delta, fixed_delta=True, time_limit_s=limit,
-                         max_iterations=int(s.refine_max_iterations))
+                         max_iterations=int(s.refine_max_iterations),
+                         eps_px=float(s.refine_eps_px or s.eps_px))
     n1 = res.iterations
 
     def renumbered(rec):

@@ -101,3 +101,32 @@ def test_refinement_rows_match_central_differences(refinement_problem):
         scale = np.abs(fd).max()
         assert scale > 0, name
         assert np.abs(fd - pred).max() <= 1e-6 * scale, name
+
+
+@pytest.mark.parametrize('refine_eps_px, expected', [(1e-4, 1e-4), (0.0, 1e-6)])
+def test_refinement_runs_at_fixed_delta_with_its_own_tolerances(monkeypatch, refine_eps_px,
+                                                                expected):
+    """The refinement's SCP: Algorithm 1's δ held fixed, its own iteration limit and J_px
+    tolerance (0: ε_px), Algorithm 1's J_ep tolerance; not converged -> Algorithm 1's plan."""
+    from ciscvx_core import pipeline, scp
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=2,
+                              refine_eps_px=refine_eps_px, refine_max_iterations=7)
+    model = robot_model('monopod', settings)
+    goal = np.full(model.nq_mj, np.nan)
+    goal[0] = model.default_qpos[0] + 0.3
+    task = make_task(model, terrain={'kind': 'flat'}, initial_qpos=model.default_qpos,
+                     goal_qpos=goal, t_min=0.4, t_max=1.0)
+    problem = build_problem(task, settings, model)
+    res = scp.solve(problem, problem.initial_guess(), settings.scp())
+    seen = {}
+
+    def fake_solve(rp, z0, ps, callback=None, should_stop=None):
+        seen.update(problem=rp, settings=ps)
+        return res
+    monkeypatch.setattr(pipeline.scp, 'solve', fake_solve)
+    combined, ref, _ = pipeline._refine(problem, res)
+    ps = seen['settings']
+    assert seen['problem'].stance and ps.fixed_delta and ps.delta0 == res.delta
+    assert ps.max_iterations == 7 and ps.eps_px == expected and ps.eps_ep == settings.eps_ep
+    assert not ref.used and combined.best_iteration == res.best_iteration
+    np.testing.assert_array_equal(combined.z, res.z)

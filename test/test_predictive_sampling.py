@@ -172,6 +172,28 @@ def test_env_evaluation_reproduces_gymnasium_reward():
     assert metrics['env_reward'] == pytest.approx(np.sum(v - 0.1 * np.sum(a ** 2, 1)), rel=1e-9)
 
 
+def test_warm_start_reference_from_an_env_rollout():
+    """The solve's warm start from a rollout: torques gear·a held over each step, feet on the
+    ground below 1 cm clearance (the model's contact order), forward travel scaled to the goal;
+    the problem accepts it."""
+    from ciscvx_core.pipeline import robot_model
+    acts = gait_controls(20)
+    metrics, trace = ce.evaluate_actions(acts, seed=0)
+    robot = robot_model('half_cheetah')
+    x0, dist = trace['qpos'][0, 0], metrics['distance_m']
+    ref = hc.reference_from_rollout(robot, trace, metrics['actions'], goal_x=x0 + 2.0)
+    ref.validate(robot)
+    np.testing.assert_allclose(ref.t, 0.05 * np.arange(21))
+    np.testing.assert_allclose(ref.qpos[:, 0] - x0, (trace['qpos'][:, 0] - x0) * 2.0 / dist)
+    np.testing.assert_allclose(ref.qvel[:, 0], trace['qvel'][:, 0] * 2.0 / dist)
+    np.testing.assert_allclose(ref.qpos[:, 1:], trace['qpos'][:, 1:])
+    np.testing.assert_allclose(ref.tau[:20], GEAR * np.clip(acts, -1, 1))
+    assert robot.contact_names == ('bfoot', 'ffoot')
+    assert not ref.contact[0].any(), 'the env starts above the ground'
+    np.testing.assert_array_equal(ref.contact[1:], trace['foot_clearance'] < 0.01)
+    assert ref.contact.any()
+
+
 # ------------------------------------------------------------------------------------------------
 # Tracking
 # ------------------------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ from ciscvx_core.config import SolverSettings
 from ciscvx_core.io.outputs import solution_arrays, write_outputs
 from ciscvx_core.io.tasks import task_from_dict
 from ciscvx_core.pipeline import build_problem, robot_model, solve
+from ciscvx_core.transcription.reference import ReferenceMotion
 from ciscvx_core.transcription.task import TaskError, make_task
 from ciscvx_core.transcription.trajectory import verify
 
@@ -68,6 +69,78 @@ def test_initial_guess_follows_the_paper(small):
     qpos_end, _ = to_mujoco(model, b['Xp'][-1, :nq], b['Xp'][-1, nq:model.nx])
     assert float(qpos_end[0]) == pytest.approx(model.default_qpos[0] + 0.3, abs=1e-12)
     assert p.params['mask_q'].tolist() == [1.0, 0.0, 0.0, 0.0]
+
+
+def _reference(model, K=30, T=1.2):
+    """A hopping-like motion in MuJoCo coordinates with torques and a contact pattern."""
+    t = np.linspace(0.0, T, K)
+    qpos = np.tile(model.default_qpos, (K, 1))
+    qpos[:, 0] += 0.3 * t / T
+    qpos[:, 1] += 0.05 * np.sin(np.pi * t / T)
+    qvel = np.gradient(qpos, t, axis=0)
+    tau = 40.0 * np.sin(2 * np.pi * t / T)[:, None] * np.ones(model.n_act)
+    contact = (t < 0.3 * T)[:, None] | (t > 0.7 * T)[:, None]
+    return ReferenceMotion(t=t + 5.0, qpos=qpos, qvel=qvel, tau=tau,
+                           contact=np.repeat(contact, model.n_contacts, axis=1))
+
+
+def test_initial_guess_from_a_reference_motion(small):
+    """Warm start: node states, FOH torques and loads come from the reference at the nominal
+    node times (its own clock may start anywhere); the first node stays the task's start."""
+    _, model, p = small
+    ref = _reference(model)
+    b = p.layout.unpack(p.initial_guess(reference=ref))
+    nq, nx, na = model.nq, model.nx, model.n_act
+    S = b['S']
+    nodes = np.concatenate([[0.0], np.cumsum(S)])
+    np.testing.assert_allclose(S, p.scales.t_nominal)
+    from ciscvx_core.dynamics import from_mujoco
+    at = ref.sample(nodes)
+    np.testing.assert_allclose(at['qpos'][0], ref.qpos[0])
+    for k in range(1, p.N):
+        q, v = from_mujoco(model, at['qpos'][k], at['qvel'][k])
+        np.testing.assert_allclose(b['Xm'][k, :nq], np.asarray(q), atol=1e-12)
+        np.testing.assert_allclose(b['Xm'][k, nq:nx], np.asarray(v), atol=1e-12)
+    np.testing.assert_allclose(b['Xm'][0, :nx], p.x_init)
+    ends = ref.sample(nodes[1:] - 1e-9)
+    np.testing.assert_allclose(b['U'][:, 1, :na], np.clip(
+        ends['tau'], model.tau_min, model.tau_max), atol=1e-6)
+    on = ref.sample(nodes[:-1])['contact'][:, 0]
+    assert on.any() and not on.all()
+    fn = b['U'][:, 0, na + 1:na + 2 * model.n_contacts:2]
+    np.testing.assert_allclose(fn[:, 0], np.where(on, p.scales.force / model.n_contacts, 0.0))
+    assert np.all(b['U'][:, :, na:na + 2 * model.n_contacts:2] == 0.0), 'no tangential guess'
+    assert np.all(b['Phi'] == 0.0) and np.all(b['Gam'] == 0.0)
+    # auxiliary states are integrated from the guess (cost state grows with the torques)
+    cost = b['Xm'][:, p.aug.cost]
+    assert cost[0] == 0.0 and np.all(np.diff(cost) > 0)
+
+
+def test_reference_motion_sampling():
+    """Linear in time from the reference's own start, clamped at the ends; contacts are the
+    latest sample's (no interpolation of a boolean)."""
+    ref = ReferenceMotion(t=np.array([2.0, 3.0, 4.0]), qpos=np.array([[0.0], [1.0], [3.0]]),
+                          qvel=np.array([[1.0], [2.0], [2.0]]),
+                          contact=np.array([[True], [False], [True]]))
+    at = ref.sample([0.0, 0.5, 1.5, 1.99, 9.0])
+    np.testing.assert_allclose(at['qpos'][:, 0], [0.0, 0.5, 2.0, 2.98, 3.0])
+    np.testing.assert_allclose(at['qvel'][:, 0], [1.0, 1.5, 2.0, 2.0, 2.0])
+    assert at['contact'][:, 0].tolist() == [True, True, False, False, True]
+    assert at['tau'] is None
+
+
+@pytest.mark.parametrize('change, message', [
+    (dict(t=np.zeros(30)), 'strictly increasing'),
+    (dict(qpos=np.zeros((30, 2))), 'qpos has shape'),
+    (dict(tau=np.full((30, 1), np.nan)), 'tau has non-finite'),
+    (dict(contact=np.zeros((29, 1))), 'contact has shape'),
+])
+def test_reference_motion_validation_names_the_problem(small, change, message):
+    _, model, p = small
+    ref = _reference(model)
+    bad = ReferenceMotion(**{**ref.__dict__, **change})
+    with pytest.raises(ValueError, match=message):
+        p.initial_guess(reference=bad)
 
 
 def test_verification_catches_penetration(small):

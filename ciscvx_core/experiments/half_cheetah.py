@@ -46,6 +46,7 @@ BASELINE_SAMPLER = dict(n_samples=64, horizon_s=0.5, n_knots=6, spline='cubic', 
 TRACKING_SAMPLER = dict(n_samples=64, horizon_s=0.3, n_knots=4, spline='cubic', noise=0.1)
 SWEEP_NOISE = (0.1, 0.25, 0.5, 0.75, 1.0)
 SWEEP_CTRL = (0.1, 0.2, 0.3, 0.4, 0.6, 0.8)
+INIT_CTRL = 0.4                                  # warm start: a slow baseline gait
 METRIC_KEYS = ('env_reward', 'torque_cost', 'distance_m', 'max_abs_pitch', 'min_height', 'falls')
 NOT_CONVERGED_LABEL = ('NOT CONVERGED: tracking of the best SCP iterate of an unconverged '
                        'CI-SCvx solve; not a CI-SCvx result')
@@ -132,13 +133,45 @@ def run_tracking(model, plan, seed, sampler=None, weights=None, duration_s=DURAT
 # ------------------------------------------------------------------------------------------------
 # CI-SCvx plan
 # ------------------------------------------------------------------------------------------------
-def solve_plan(task_path, max_iterations=None, time_limit_s=None):
-    """Solve the task with CI-SCvx. Returns ``(info, arrays)``: ``info`` the solve summary
-    (status, valid, …), ``arrays`` the ``solution.npz`` arrays of the returned (best) iterate."""
+def reference_from_rollout(model, trace, actions, goal_x=None):
+    """A :class:`~ciscvx_core.transcription.reference.ReferenceMotion` (warm start of the solve)
+    from an env rollout: ``trace`` of :func:`~.cheetah_env.evaluate_actions` (states at the env
+    steps, foot clearances after each step), ``actions`` its (n, na) actions (torques
+    ``gear·a``, held over each step), feet on the ground where their clearance is below 1 cm.
+    With ``goal_x`` the root's forward displacement is scaled to end there (a guess only: the
+    solve re-decides every state)."""
+    from ..transcription.reference import ReferenceMotion
+    qpos, qvel = np.array(trace['qpos'], dtype=float), np.array(trace['qvel'], dtype=float)
+    acts = np.asarray(actions, dtype=float)
+    tau = model.actuator_gear * np.concatenate([acts, acts[-1:]], axis=0)
+    clear = np.asarray(trace['foot_clearance'], dtype=float)
+    contact = np.concatenate([np.zeros((1, clear.shape[1]), bool), clear < 0.01], axis=0)
+    order = [list(ce.FEET).index(n) for n in model.contact_names]
+    ix, vx = int(model.root_qposadr[0]), int(model.root_dofadr[0])
+    if goal_x is not None:
+        dist = qpos[-1, ix] - qpos[0, ix]
+        if dist > 1e-3:
+            scale = (goal_x - qpos[0, ix]) / dist
+            qpos[:, ix] = qpos[0, ix] + scale * (qpos[:, ix] - qpos[0, ix])
+            qvel[:, vx] *= scale
+    return ReferenceMotion(t=np.asarray(trace['t'], dtype=float), qpos=qpos, qvel=qvel,
+                           tau=tau, contact=contact[:, order])
+
+
+def solve_plan(task_path, max_iterations=None, time_limit_s=None, init_rollout=None):
+    """Solve the task with CI-SCvx, from the naive guess or, with ``init_rollout`` = ``(trace,
+    actions)`` of an env rollout, warm-started from it (:func:`reference_from_rollout`, scaled
+    to the task's forward goal). Returns ``(info, arrays)``: ``info`` the solve summary (status,
+    valid, …), ``arrays`` the ``solution.npz`` arrays of the returned (best) iterate."""
     from .. import pipeline
     from ..io.outputs import solution_arrays
     from ..io.tasks import load_task_file
     task, settings, model = load_task_file(task_path, pipeline.robot_model)
+    reference = None
+    if init_rollout is not None:
+        gx = task.goal_qpos[int(model.root_qposadr[0])]
+        reference = reference_from_rollout(model, *init_rollout,
+                                           goal_x=None if np.isnan(gx) else float(gx))
     overrides = {}
     if max_iterations:
         overrides['max_iterations'] = int(max_iterations)
@@ -151,13 +184,15 @@ def solve_plan(task_path, max_iterations=None, time_limit_s=None):
             log(f'  CI-SCvx iteration {rec.iteration}: delta={rec.delta:.3g} '
                 f'J_px={rec.J_px:.3g} J_ep={rec.J_ep:.3g} cost={rec.cost:.4g}')
 
-    res = pipeline.solve(task, settings, model=model, callback=progress)
+    res = pipeline.solve(task, settings, model=model, callback=progress,
+                         reference=reference)
     info = dict(status=res.status, valid=bool(res.valid), message=res.message,
                 iterations=res.iterations, solve_time_s=res.solve_time_s,
                 compile_time_s=res.compile_time_s, delta=res.delta, J_px=res.J_px,
                 J_ep=res.J_ep, cost=res.cost, plan_torque_cost=res.torque_cost,
                 final_time_s=res.final_time_s, verification=res.verification.as_dict(),
-                task=os.path.abspath(task_path), settings_overrides=overrides)
+                task=os.path.abspath(task_path), settings_overrides=overrides,
+                initialization='naive' if reference is None else 'rollout')
     return info, solution_arrays(res)
 
 
@@ -243,10 +278,16 @@ def parse_args(argv=None):
                    'config/half_cheetah_flat.yaml)')
     p.add_argument('--plan', help='track this solution.npz instead of solving')
     p.add_argument('--no-solve', action='store_true', help='baseline only (no CI-SCvx)')
-    p.add_argument('--solve-iterations', type=int, default=150,
-                   help='SCP iteration limit of the solve (default 150, ~0.4 s each on 2 '
-                   'cores; the task file keeps the paper default 1000)')
+    p.add_argument('--solve-iterations', type=int, default=0,
+                   help='SCP iteration limit of the solve (default 0: the task file\'s '
+                   'max_iterations)')
     p.add_argument('--solve-time-limit', type=float, default=0.0, help='s, 0 = none')
+    p.add_argument('--init', choices=('rollout', 'naive'), default='rollout',
+                   help='start the solve from a baseline rollout (default) or from the naive '
+                   'guess of the paper (Sec. VI)')
+    p.add_argument('--init-ctrl', type=float, default=INIT_CTRL,
+                   help=f'control-cost weight of the warm start\'s baseline rollout (default '
+                   f'{INIT_CTRL:g}: a slow gait; its forward travel is scaled to the goal)')
     p.add_argument('--seeds', default='0,1,2', help='env.reset seeds; the first is the '
                    'headline run')
     p.add_argument('--sweep-noise', default=','.join(map(str, SWEEP_NOISE)),
@@ -263,7 +304,7 @@ def parse_args(argv=None):
     a.task = a.task or default_task()
     if a.quick:
         a.seeds, a.sweep_noise, a.sweep_ctrl = '0', '0.25,0.5,1.0', ''
-        a.solve_iterations = min(a.solve_iterations, 50)
+        a.solve_iterations = min(a.solve_iterations or 50, 50)
     return a
 
 
@@ -281,18 +322,7 @@ def main(argv=None):
     t_start = time.perf_counter()
     traces = {}
 
-    # 1. CI-SCvx plan -------------------------------------------------------------------------
-    plan_info, plan = None, None
-    if args.plan:
-        plan_info, plan = load_plan(args.plan)
-        log(f'plan {args.plan}: status {plan_info["status"]}')
-    elif not args.no_solve:
-        log(f'CI-SCvx solve of {args.task} (at most {args.solve_iterations} iterations) ...')
-        plan_info, plan = solve_plan(args.task, args.solve_iterations, args.solve_time_limit)
-        np.savez(os.path.join(args.out, 'ci_scvx_solution.npz'), **plan)
-        log(f'  status {plan_info["status"]}: {plan_info["message"]}')
-
-    # 2. baseline sweep (the headline baseline is the default setting, first seed) -----------
+    # baseline runs, cached (the warm start's rollout is one of the sweep's) ----------------
     sweeps = {}
     default_w = ce.BaselineWeights()
     runs_cache = {}
@@ -310,8 +340,33 @@ def main(argv=None):
                 f'({m["timing"]["wall_s"]:.1f} s)')
         return runs_cache[key]
 
-    log('predictive-sampling baseline ...')
     head_noise, head_ctrl = base_sampler['noise'], default_w.ctrl
+
+    # 1. CI-SCvx plan -------------------------------------------------------------------------
+    plan_info, plan = None, None
+    if args.plan:
+        plan_info, plan = load_plan(args.plan)
+        log(f'plan {args.plan}: status {plan_info["status"]}')
+    elif not args.no_solve:
+        init = None
+        if args.init == 'rollout':
+            log(f'warm start: baseline rollout ctrl={args.init_ctrl:g}, seed {seeds[0]} ...')
+            m0, tr0 = baseline(head_noise, args.init_ctrl, seeds[0])
+            init = (tr0, m0['actions'])
+        limit = args.solve_iterations or 'the task file\'s'
+        log(f'CI-SCvx solve of {args.task} ({limit} iteration limit, {args.init} '
+            'initialization) ...')
+        plan_info, plan = solve_plan(args.task, args.solve_iterations, args.solve_time_limit,
+                                     init_rollout=init)
+        if init is not None:
+            plan_info['initialization'] = dict(
+                kind='rollout', noise=head_noise, ctrl_weight=args.init_ctrl, seed=seeds[0],
+                distance_m=m0['distance_m'])
+        np.savez(os.path.join(args.out, 'ci_scvx_solution.npz'), **plan)
+        log(f'  status {plan_info["status"]}: {plan_info["message"]}')
+
+    # 2. baseline sweep (the headline baseline is the default setting, first seed) -----------
+    log('predictive-sampling baseline ...')
     for name, values in (('noise', _floats(args.sweep_noise)), ('ctrl', _floats(args.sweep_ctrl))):
         if not values:
             continue

@@ -274,8 +274,37 @@ class CitoProblem:
         return time.perf_counter() - t0
 
     # -- initialization (Sec. VI): interpolated poses, zero velocities and torques, contact
-    #    forces and impulses sampled from the friction cone (seeded)
-    def initial_guess(self, seed=None):
+    #    forces and impulses sampled from the friction cone (seeded); or a reference motion
+    def initial_guess(self, seed=None, reference=None):
+        """The SCP's starting iterate z (physical units).
+
+        Without ``reference``: Sec. VI's naive guess. With a
+        :class:`~.reference.ReferenceMotion` (warm start): node states are the reference's at
+        the nominal node times ``k T̄``, the FOH torques its torques at each interval's ends, the
+        normal force of each contact the weight shared among the contacts the reference has on
+        the ground (tangential forces, impulses and multipliers zero). Either way the dilations
+        are nominal, the first node is the task's initial state and the auxiliary states are
+        integrated from the guess.
+        """
+        model, task, N, sc = self.model, self.task, self.N, self.scales
+        nc = model.n_contacts
+        U = np.zeros((N - 1, 2, model.nu))
+        S = np.full(N - 1, sc.t_nominal)
+        S *= np.clip(np.sum(S), task.t_min, task.t_max) / np.sum(S)
+        if reference is None:
+            xs, Phi = self._naive_guess(U, seed)
+        else:
+            xs, Phi = self._reference_guess(U, S, reference.validate(model))
+        xs[0] = self.x_init
+        # auxiliary states: integrate the guess interval by interval and accumulate
+        xt = np.concatenate([xs, np.zeros((N, self.aug.ny))], axis=1)
+        dy = np.asarray(self.kernels.aux_increments(self.params, xt[:-1], U, S))
+        xt[1:, self.aug.nx:] = np.cumsum(dy, axis=0)
+        return self.layout.pack(dict(Xm=xt, Xp=xt.copy(), U=U, S=S, Phi=Phi,
+                                     Gam=np.zeros((N, nc))))
+
+    def _naive_guess(self, U, seed):
+        """Interpolated poses, zero velocities; fills U's forces from the friction cone."""
         model, task, N, sc = self.model, self.task, self.N, self.scales
         rng = np.random.default_rng(self.settings.seed if seed is None else seed)
         q0 = task.initial_qpos
@@ -285,10 +314,7 @@ class CitoProblem:
             a = k / (N - 1)
             q, _ = dyn.from_mujoco(model, (1 - a) * q0 + a * qf, np.zeros(model.nv_mj))
             xs.append(np.concatenate([np.asarray(q), np.zeros(model.nq)]))
-        xs = np.array(xs)
-        xs[0] = self.x_init
-        nc, na, nu = model.n_contacts, model.n_act, model.nu
-        U = np.zeros((N - 1, 2, nu))
+        nc, na = model.n_contacts, model.n_act
         mu = model.mu
 
         def cone_samples(shape, scale):
@@ -297,12 +323,24 @@ class CitoProblem:
             return np.stack([t, n], axis=-1)
 
         U[:, :, na:na + 2 * nc] = cone_samples((N - 1, 2), sc.force / nc).reshape(N - 1, 2, -1)
-        Phi = cone_samples((N,), 0.1 * sc.impulse / nc)
-        S = np.full(N - 1, sc.t_nominal)
-        S *= np.clip(np.sum(S), task.t_min, task.t_max) / np.sum(S)
-        # auxiliary states: integrate the guess interval by interval and accumulate
-        xt = np.concatenate([xs, np.zeros((N, self.aug.ny))], axis=1)
-        dy = np.asarray(self.kernels.aux_increments(self.params, xt[:-1], U, S))
-        xt[1:, self.aug.nx:] = np.cumsum(dy, axis=0)
-        return self.layout.pack(dict(Xm=xt, Xp=xt.copy(), U=U, S=S, Phi=Phi,
-                                     Gam=np.zeros((N, nc))))
+        return np.array(xs), cone_samples((N,), 0.1 * sc.impulse / nc)
+
+    def _reference_guess(self, U, S, ref):
+        """Node states, FOH torques and contact loads from ``ref``; fills U in place."""
+        model, N, sc = self.model, self.N, self.scales
+        nc, na = model.n_contacts, model.n_act
+        nodes = np.concatenate([[0.0], np.cumsum(S)])
+        at = ref.sample(nodes)
+        xs = np.array([np.concatenate([np.asarray(a) for a in
+                                       dyn.from_mujoco(model, at['qpos'][k], at['qvel'][k])])
+                       for k in range(N)])
+        ends = np.stack([nodes[:-1], np.maximum(nodes[1:] - 1e-9, nodes[:-1])], axis=1)
+        ends = ref.sample(ends.reshape(-1))
+        if ends['tau'] is not None:
+            lo, hi = model.tau_min, model.tau_max
+            U[:, :, :na] = np.clip(ends['tau'], lo, hi).reshape(N - 1, 2, na)
+        if ends['contact'] is not None:
+            on = ends['contact'].reshape(N - 1, 2, nc)
+            share = sc.force / np.maximum(on.sum(axis=-1, keepdims=True), 1)
+            U[:, :, na + 1:na + 2 * nc:2] = np.where(on, share, 0.0)
+        return xs, np.zeros((N, nc, 2))
