@@ -192,7 +192,7 @@ def solve_plan(task_path, max_iterations=None, time_limit_s=None, init_rollout=N
                 J_ep=res.J_ep, cost=res.cost, plan_torque_cost=res.torque_cost,
                 final_time_s=res.final_time_s, verification=res.verification.as_dict(),
                 task=os.path.abspath(task_path), settings_overrides=overrides,
-                initialization='naive' if reference is None else 'rollout')
+                initialization=dict(kind='naive' if reference is None else 'rollout'))
     return info, solution_arrays(res)
 
 
@@ -359,9 +359,8 @@ def main(argv=None):
         plan_info, plan = solve_plan(args.task, args.solve_iterations, args.solve_time_limit,
                                      init_rollout=init)
         if init is not None:
-            plan_info['initialization'] = dict(
-                kind='rollout', noise=head_noise, ctrl_weight=args.init_ctrl, seed=seeds[0],
-                distance_m=m0['distance_m'])
+            plan_info['initialization'].update(noise=head_noise, ctrl_weight=args.init_ctrl,
+                                               seed=seeds[0], distance_m=m0['distance_m'])
         np.savez(os.path.join(args.out, 'ci_scvx_solution.npz'), **plan)
         log(f'  status {plan_info["status"]}: {plan_info["message"]}')
 
