@@ -165,6 +165,9 @@ SOLVER_SETTINGS = {
                            'point of an interval held in contact'),
     'refine_lift': Setting(float, 1e-9, 1.0, 'refinement: bound on sd / L-bar at every RK point '
                            'of an interval held in contact'),
+    'refine_substeps': Setting(int, 0, 1000, 'refinement: RK substeps per interval of the '
+                               'integration whose points carry the stance bounds (0: substeps; '
+                               'more holds them between the dynamics\' substep points too)'),
     'refine_min_load': Setting(float, 0.0, 1e3, 'refinement: an interval whose average normal '
                                'force is below this (times m g) is held in flight'),
     'refine_max_iterations': Setting(int, 1, 1000000, 'refinement: SCP iteration limit'),
@@ -232,6 +235,7 @@ class SolverSettings:
     refine_modes: int = 1
     refine_slip: float = 3e-3
     refine_lift: float = 3e-3
+    refine_substeps: int = 0
     refine_min_load: float = 0.05
     refine_max_iterations: int = 300
     refine_eps_px: float = 0.0

@@ -130,3 +130,31 @@ def test_refinement_runs_at_fixed_delta_with_its_own_tolerances(monkeypatch, ref
     assert ps.max_iterations == 7 and ps.eps_px == expected and ps.eps_ep == settings.eps_ep
     assert not ref.used and combined.best_iteration == res.best_iteration
     np.testing.assert_array_equal(combined.z, res.z)
+
+
+def test_stance_rows_on_a_finer_integration_hold_between_the_substep_points(refinement_problem):
+    """``refine_substeps``: the stance rows come from their own, finer RK integration of the
+    interval (here 2× the dynamics' substeps). Every other point of it is one of the coarse
+    integration's substep instants, so λ and sd there agree with the coarse rows up to the RK
+    error (a few % at 3 substeps of a perturbed guess); the rows in between are new, and their
+    count is 3 (P + 1) nc."""
+    p = refinement_problem
+    s = p.settings.replace(refine_substeps=2 * p.settings.substeps)
+    fine = build_problem(p.task, s, p.model, stance=True)
+    nc, K = p.model.n_contacts, p.N - 1
+    rows = {g.name: g.r for g in fine.groups if g.name == 'stance'}
+    assert rows['stance'] == 3 * (2 * p.settings.substeps + 1) * nc
+    mask = np.ones((K, nc))
+    for q in (p, fine):
+        q.params['stance_mask'] = mask
+    rng = np.random.default_rng(7)
+    z = p.initial_guess() + 1e-2 * p.layout.scale * rng.standard_normal(p.layout.n)
+    coarse_v = p.linearize(z, 0.05).data['stance'].value.reshape(K, 3, -1, nc)
+    fine_v = fine.linearize(z, 0.05).data['stance'].value.reshape(K, 3, -1, nc)
+    assert fine_v.shape[2] == 2 * coarse_v.shape[2] - 1
+    np.testing.assert_array_equal(fine_v[:, :, 0], coarse_v[:, :, 0])   # same start point
+    spread = np.abs(coarse_v).max()
+    assert spread > 0
+    np.testing.assert_allclose(fine_v[:, :, ::2], coarse_v, atol=5e-2 * spread)
+    # the points in between are not copies of their neighbours
+    assert np.abs(fine_v[:, 0, 1::2] - fine_v[:, 0, :-1:2]).max() > 5e-2 * spread

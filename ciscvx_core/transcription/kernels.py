@@ -40,7 +40,7 @@ def _foh_points(u0, u1, substeps):
 
 
 def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, lambda_switch,
-                  endpoints, stance, params, Xm, Xp, U, S, Phi, Gam, delta):
+                  endpoints, stance, stance_substeps, params, Xm, Xp, U, S, Phi, Gam, delta):
     """Values and Jacobians of every nonconvex constraint of (17) at one iterate.
 
     The math is written for one interval / one node (``augmented.py``, ``nodes.py``) and vmapped
@@ -51,7 +51,9 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
     integral cross-complementarity compares interval averages (see ``nodes.psi``);
     ``weight_lambda`` weights its ∫|λ|~ argument (switched on late in the homotopy when
     ``lambda_switch`` > 0, see ``nodes.psi``). ``stance``: also the mode-fixed stance rows
-    (``nodes.stance_rows``) at every RK point, masked by ``params['stance_mask'] (N−1, nc)``.
+    (``nodes.stance_rows``) at every RK point, masked by ``params['stance_mask'] (N−1, nc)``;
+    ``stance_substeps``: the RK substeps of the integration those points come from (a finer one
+    than the dynamics' holds the rows between the dynamics' substep points too).
     """
     terrain, sc = _bind(model, kind, sc, params)
     nq, nx, nc = model.nq, model.nx, model.n_contacts
@@ -116,14 +118,14 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
             return dyn.state_derivative(model, terrain, x, u)
 
         def lam_points(x0, u0, u1, s):
-            xs = rk_foh_trajectory(physical_rhs, x0, u0, u1, s, substeps, order)
+            xs = rk_foh_trajectory(physical_rhs, x0, u0, u1, s, stance_substeps, order)
 
             def lam_sd(x, u):
                 _, phi, gamma = dyn.split_control(model, u)
                 ck = dyn.contact_kinematics(model, terrain, x[:nq], x[nq:])
                 return (dyn.lambda_c(ck.vt, phi[:, 0], gamma, h_f) / sc.velocity,
                         ck.sd / sc.length)
-            return jax.vmap(lam_sd)(xs, _foh_points(u0, u1, substeps))   # 2 × (P, nc)
+            return jax.vmap(lam_sd)(xs, _foh_points(u0, u1, stance_substeps))   # 2 × (P, nc)
 
         def stance_fn(x0, u01, s, mask):
             u = u01.reshape(2, -1)
@@ -245,16 +247,18 @@ def link_segment_points(model):
 
 
 def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True,
-                weight_lambda=1.0, lambda_switch=0.0, endpoints=0, stance=False, order=4):
+                weight_lambda=1.0, lambda_switch=0.0, endpoints=0, stance=False, order=4,
+                stance_substeps=0):
     """The jitted kernels for this structure, built once per process (thread-safe).
 
     ``order``: the RK scheme of the transcription (``dynamics.integrator``); the verification
     re-integrates with classical RK4 on ``verify_substeps`` whatever it is (an independent
-    reference).
+    reference). ``stance_substeps``: the RK substeps of the stance rows' points (0: ``substeps``).
     """
+    stance_substeps = int(stance_substeps) or int(substeps)
     key = (id(model), kind, sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, int(substeps),
            int(verify_substeps), bool(cc_average), float(weight_lambda), float(lambda_switch),
-           int(endpoints), bool(stance), int(order))
+           int(endpoints), bool(stance), int(order), stance_substeps if stance else 0)
     with _LOCK:
         k = _CACHE.get(key)
         if k is None:
@@ -263,7 +267,7 @@ def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True,
                 linearize=jax.jit(partial(linearize_all, *args, int(substeps), int(order),
                                           bool(cc_average), float(weight_lambda),
                                           float(lambda_switch), int(endpoints),
-                                          bool(stance))),
+                                          bool(stance), stance_substeps)),
                 aux_increments=jax.jit(partial(aux_increments, *args, int(substeps),
                                                int(order))),
                 dense=jax.jit(partial(dense, *args, int(substeps), int(order))),

@@ -80,6 +80,7 @@ class CitoProblem:
                            stance_eps=float(settings.refine_slip),
                            stance_lift=float(settings.refine_lift))
         self.stance = bool(stance)
+        self.stance_substeps = int(settings.refine_substeps or settings.substeps)
 
         # --- variable scaling (Sec. VI): physical = scale * scaled
         ang = np.tile([sc.length, sc.length, 1.0], model.n_links)
@@ -137,7 +138,8 @@ class CitoProblem:
                 row_scale=settings.row_scale_complementarity))
         if self.stance:
             # mode-fixed refinement: |λ| ≤ ε_λ, sd ≤ ε_sd at every RK point of a stance interval
-            rows = 3 * (int(settings.substeps) + 1) * nc
+            # (of the stance rows' own integration, refine_substeps per interval)
+            rows = 3 * (self.stance_substeps + 1) * nc
             groups.append(LinearizedInequality(
                 'stance', N - 1, rows, (iXp[:-1, :nx], iU.reshape(N - 1, 2 * nu), iS[:, None]),
                 row_scale=settings.row_scale_complementarity))
@@ -207,7 +209,7 @@ class CitoProblem:
                                    float(settings.complementarity_weight_lambda),
                                    float(settings.complementarity_weight_switch),
                                    int(settings.complementarity_endpoints), self.stance,
-                                   int(settings.integrator_order))
+                                   int(settings.integrator_order), self.stance_substeps)
         self._sub = None
 
     # -- scales of MuJoCo coordinates for the goal rows
