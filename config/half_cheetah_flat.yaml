@@ -20,7 +20,8 @@ horizon: {min: 3.2, max: 3.2}
 # it had not converged after 3000; with eps_px = 1e-4 it converges after 2101. The mode-fixed
 # refinement holds its stance bounds on 20 RK substeps per interval (refine_substeps; on the 10
 # of the dynamics the loaded feet slipped at twice the bound between them); it did not converge
-# in 400 iterations (J_px ~1e-3), though its iterate passed every continuous-time check.
+# in 1000 iterations (J_px 1e-3 -> 5e-4), though its iterate passed every continuous-time check
+# from iteration 200 on (measured to 400).
 # Intervals may stretch to 1.5x nominal (with t_min = t_max, dilation_max = 1 would freeze every
 # interval at 3.2/28 s); 10 RKF5 substeps for the longest ones. Friction 0.4 is the MJCF's (geom
 # default and floor), so that MuJoCo can follow the plan.
