@@ -77,9 +77,9 @@ clean:
 
 # HalfCheetah study (issue 6, paper Sec. VI-C): CI-SCvx solve, its predictive-sampling tracking
 # and the predictive-sampling baseline (with its sweep), scored by Gymnasium's HalfCheetah-v5;
-# with the shipped task ~80 min on 2 cores (estimated from the measured stages: Algorithm 1
-# ~33 min, the refinement up to 1000 iterations at ~2.9 s); CHEETAH_ARGS=--quick is a smoke
-# test. Outputs under out/cheetah/ (cheetah.json, cheetah.html, frames).
+# with the shipped task 81 min on 2 cores (measured: Algorithm 1 2101 iterations, ~32 min, then
+# the refinement's 1000 at ~2.9 s); CHEETAH_ARGS=--quick is a smoke test. Outputs under
+# out/cheetah/ (cheetah.json, cheetah.html, frames).
 CHEETAH_ARGS ?=
 .PHONY: cheetah
 cheetah: setup
