@@ -77,8 +77,8 @@ clean:
 
 # HalfCheetah study (issue 6, paper Sec. VI-C): CI-SCvx solve, its predictive-sampling tracking
 # and the predictive-sampling baseline (with its sweep), scored by Gymnasium's HalfCheetah-v5;
-# with the shipped task 81 min on 2 cores (measured: Algorithm 1 2101 iterations, ~32 min, then
-# the refinement's 1000 at ~2.9 s); CHEETAH_ARGS=--quick is a smoke test. Outputs under
+# with the shipped task ~18 min on 2 cores (measured: 1062 s; Algorithm 1 751 iterations and the
+# refinement's 130, solve 988 s); CHEETAH_ARGS=--quick is a smoke test. Outputs under
 # out/cheetah/ (cheetah.json, cheetah.html, frames).
 CHEETAH_ARGS ?=
 .PHONY: cheetah

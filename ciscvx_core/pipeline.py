@@ -125,10 +125,10 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
     phase_ms = dict(res.phase_ms)
     phase_ms['verify'] = 1e3 * (time.perf_counter() - t0)
     status, message = str(res.status.value), res.message
-    if refinement is not None and not refinement.used:
-        message += f' (mode-fixed refinement not used: {refinement.message})'
     if status == scp.ScpStatus.CONVERGED.value and not verification.passed:
         status, message = VERIFICATION_FAILED, 'converged at the nodes, but ' + verification.report
+    if refinement is not None and not refinement.used:
+        message += f' (mode-fixed refinement not used: {refinement.message})'
     aug = problem.aug
     y_cost = sol['Xm'][-1, aug.cost] - sol['Xp'][0, aug.cost]
     torque_cost = float(y_cost * problem.scales.cost * problem.scales.t_nominal)

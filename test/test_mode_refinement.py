@@ -158,3 +158,31 @@ def test_stance_rows_on_a_finer_integration_hold_between_the_substep_points(refi
     np.testing.assert_allclose(fine_v[:, :, ::2], coarse_v, atol=5e-2 * spread)
     # the points in between are not copies of their neighbours
     assert np.abs(fine_v[:, 0, 1::2] - fine_v[:, 0, :-1:2]).max() > 5e-2 * spread
+
+
+def test_a_verification_failure_keeps_the_refinement_note(monkeypatch):
+    """Algorithm 1 converged, the refinement did not, the plan fails verification: the message
+    says both (the verification report replaced the note before)."""
+    from ciscvx_core import pipeline, scp
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12)
+    model = robot_model('monopod', settings)
+    goal = np.full(model.nq_mj, np.nan)
+    goal[0] = model.default_qpos[0] + 0.3
+    task = make_task(model, terrain={'kind': 'flat'}, initial_qpos=model.default_qpos,
+                     goal_qpos=goal, t_min=0.4, t_max=1.0)
+    stages = []
+
+    def fake_solve(problem, z0, ps, callback=None, should_stop=None):
+        stages.append(ps.fixed_delta)
+        status = scp.ScpStatus.MAX_ITERATIONS if ps.fixed_delta else scp.ScpStatus.CONVERGED
+        return scp.ScpResult(status=status, message=f'fake {status.value}', iterations=1,
+                             z=np.array(z0), history=[], delta=1e-3, J_px=0.0, J_ep=0.0,
+                             cost=0.0, solve_time_s=0.0, phase_ms={}, best_iteration=0)
+    monkeypatch.setattr(pipeline.scp, 'solve', fake_solve)
+    out = pipeline.solve(task, settings, model=model)      # the naive guess: not physical
+    assert stages == [False, True]
+    assert out.status == pipeline.VERIFICATION_FAILED and not out.valid
+    assert not out.verification.passed
+    assert out.message.startswith('converged at the nodes, but ')
+    assert out.message.endswith('(mode-fixed refinement not used: fake max_iterations)')
+    assert out.refinement.status == 'max_iterations' and not out.refinement.used

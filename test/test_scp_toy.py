@@ -10,6 +10,7 @@ import pytest
 
 from ciscvx_core import scp
 from ciscvx_core.canonical import (Block, Bounds, ConvexSubproblem, GroupData, LinearEquality,
+                                   LinearizedEquality,
                                    LinearizedInequality, Objective, Term, VariableLayout)
 from ciscvx_core.config import ScpSettings
 from ciscvx_core.scp import Linearization, ScpProblem, ScpStatus
@@ -160,3 +161,79 @@ def test_bad_inputs_raise():
         scp.init(Toy(), np.array([0.5]), SETTINGS)
     with pytest.raises(ValueError, match='non-finite'):
         scp.init(Toy(), np.array([np.nan, 0.5]), SETTINGS)
+
+
+# -- the nonlinear rows' violation at each linearization point ---------------------------------
+class Circle:
+    """minimize x + y  s.t.  x^2 + y^2 = 1 (linearized, l1-penalized, row scale 2): the optimum
+    is -(1, 1)/sqrt(2). With a proximal weight too small for the circle's curvature, the full
+    prox-linear step overshoots along the tangent and the iterates cycle off the circle."""
+
+    RS = 2.0
+
+    def __init__(self):
+        self.layout = VariableLayout([Block('xy', (2,), scale=1.0, offset=0.0)])
+        idx = self.layout.index('xy')
+        self._sub = ConvexSubproblem(self.layout, [
+            LinearizedEquality('circle', 1, 1, (Term(idx[None, :]),), row_scale=self.RS)])
+
+    def subproblem(self):
+        return self._sub
+
+    def linearize(self, z, delta):
+        x, y = z
+        return Linearization({'circle': GroupData(np.array([[x * x + y * y - 1.0]]),
+                                                  {0: np.array([[[2 * x, 2 * y]]])})},
+                             Objective(np.zeros(2), np.array([1.0, 1.0])))
+
+
+CIRCLE = ScpSettings(w_px=0.3, w_ep=10.0, fixed_delta=True, eps_px=1e-10, eps_ep=1e-8,
+                     max_iterations=100)
+
+
+def _run(prob, settings, z0):
+    state = scp.init(prob, z0, settings)
+    iterates = [state.z]
+    while not state.done:
+        state = scp.step(prob, state)
+        iterates.append(state.z)
+    return state, iterates
+
+
+@pytest.mark.parametrize('w_px, converges', [(0.3, False), (3.0, True)])
+def test_violation_shows_the_cycle_that_J_ep_hides(w_px, converges):
+    """Each record's violation is the circle row's |x^2 + y^2 - 1| times its row scale at the
+    point the subproblem was linearized at. When the steps cycle, J_ep (the linearized row at
+    the new iterate) is ~0 at every iteration while the violation stays O(1); when they
+    converge, both vanish."""
+    state, z = _run(Circle(), CIRCLE.replace(w_px=w_px), np.array([1.0, 0.0]))
+    assert (state.status == ScpStatus.CONVERGED) == converges, state.message
+    for r, zj in zip(state.records, z):
+        assert r.violation == pytest.approx(Circle.RS * abs(zj @ zj - 1.0), rel=1e-12,
+                                            abs=1e-15)
+        assert r.worst_row == ('circle[k=0, i=0]' if r.violation > 0 else '')
+    last = state.records[-5:]
+    if converges:
+        np.testing.assert_allclose(z[-1], -np.ones(2) / np.sqrt(2.0), atol=1e-4)
+        assert all(r.violation < 1e-6 for r in last)
+    else:
+        assert all(r.J_ep < 1e-8 and r.violation > 0.1 and r.J_px > 0.1 for r in last)
+        np.testing.assert_allclose(z[-1], z[-3], atol=1e-6)           # period two
+
+
+def test_violations_are_the_slack_the_rows_need_at_the_linearization_point():
+    lay = VariableLayout([Block('v', (2,), scale=1.0, offset=0.0)])
+    idx = lay.index('v')
+    sub = ConvexSubproblem(lay, [
+        LinearizedEquality('eq', 2, 1, (Term(np.stack([idx, idx])),), row_scale=[[3.0], [0.5]]),
+        LinearizedInequality('le', 1, 2, (Term(idx[None, :]),), row_scale=[2.0, 4.0])])
+    data = {'eq': GroupData(np.array([[-0.2], [0.4]]), {0: np.ones((2, 1, 2))}),
+            'le': GroupData(np.array([[0.25, -1.0]]), {0: np.ones((1, 2, 2))})}
+    rows = sub.violations(data)
+    np.testing.assert_allclose(rows['eq'], [[0.6], [0.2]])
+    np.testing.assert_allclose(rows['le'], [[0.5, 0.0]])
+    assert sub.penalty(data) == pytest.approx(1.3)
+    # ... the l1 slack the subproblem reports when a heavy proximal term keeps it at zbar
+    sub.update(np.zeros(2), data, Objective(np.zeros(2), np.zeros(2)), 1e6, 1e-9)
+    res = sub.solve()
+    assert res.ok and res.J_ep == pytest.approx(sub.penalty(data), rel=1e-6)

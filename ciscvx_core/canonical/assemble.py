@@ -325,6 +325,25 @@ class ConvexSubproblem:
                                 inaccurate=status == SubproblemStatus.ALMOST_SOLVED,
                                 used_update=sol.used_update, x=x)
 
+    def violations(self, data: dict) -> dict:
+        """Violation of each nonlinear row at its linearization point zbar.
+
+        Returns {penalized group name: (K, r) array}: ``rs |g(zbar)|`` for linearized
+        equalities, ``rs max(g(zbar), 0)`` for linearized inequalities (``g = data[name].value``,
+        rs the group's row scale), in J_ep's row-scaled units: the slack each row would need
+        at ``z = zbar``.
+        """
+        out = {}
+        for c in self._penalized:
+            g = c.filler.group
+            r = g.row_scale * np.asarray(data[c.name].value, dtype=float)
+            out[c.name] = np.abs(r) if c.kind == 'linearized_eq' else np.maximum(r, 0.0)
+        return out
+
+    def penalty(self, data: dict) -> float:
+        """The l1 penalty of the nonlinear rows at zbar: the sum of :meth:`violations`."""
+        return float(sum(v.sum() for v in self.violations(data).values()))
+
     def reset_solver(self):
         """Forget the held Clarabel solver (the next solve builds a fresh one)."""
         self._backend.reset()

@@ -182,7 +182,8 @@ def solve_plan(task_path, max_iterations=None, time_limit_s=None, init_rollout=N
     def progress(rec):
         if rec.iteration % 25 == 0:
             log(f'  CI-SCvx iteration {rec.iteration}: delta={rec.delta:.3g} '
-                f'J_px={rec.J_px:.3g} J_ep={rec.J_ep:.3g} cost={rec.cost:.4g}')
+                f'J_px={rec.J_px:.3g} J_ep={rec.J_ep:.3g} violation={rec.violation:.3g} '
+                f'({rec.worst_row}) cost={rec.cost:.4g}')
 
     res = pipeline.solve(task, settings, model=model, callback=progress,
                          reference=reference)

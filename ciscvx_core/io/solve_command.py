@@ -1,16 +1,18 @@
 """``python -m ciscvx_core solve --task TASK.yaml --out DIR``: solve a task file, write outputs."""
 import sys
 
-ITERATION_HEADER = ('  iter      delta        J_px        J_ep        cost   lin ms  can ms  '
-                    'sol ms  oth ms')
+ITERATION_HEADER = ('  iter      delta        J_px        J_ep   violation        cost   lin ms  '
+                    'can ms  sol ms  oth ms  worst row')
 
 
 def format_iteration(rec):
-    """One line per SCP iteration: iteration, δ, J_px, J_ep, cost and ms per phase."""
+    """One line per SCP iteration: iteration, δ, J_px, J_ep, the nonlinear rows' violation at
+    the linearization point, cost, ms per phase and the most violated row."""
     ph = rec.phase_ms
     return (f'{rec.iteration:6d} {rec.delta:10.3e} {rec.J_px:11.4e} {rec.J_ep:11.4e} '
-            f'{rec.cost:11.4e} {ph.get("linearize", 0):8.1f}{ph.get("canonicalize", 0):8.1f}'
-            f'{ph.get("solve", 0):8.1f}{ph.get("other", 0):8.1f}')
+            f'{rec.violation:11.4e} {rec.cost:11.4e} {ph.get("linearize", 0):8.1f}'
+            f'{ph.get("canonicalize", 0):8.1f}{ph.get("solve", 0):8.1f}'
+            f'{ph.get("other", 0):8.1f}  {rec.worst_row}')
 
 
 def add_arguments(p):

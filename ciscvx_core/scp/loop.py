@@ -145,6 +145,19 @@ def _best_key(J_ep: float, delta: float, iteration: int, eps_ep: float) -> tuple
     return (infeasible, J_ep if infeasible else 0.0, delta, -iteration)
 
 
+def _violation(sub: ConvexSubproblem, lin: Linearization) -> dict:
+    """{'violation', 'worst_row'} of an :class:`IterationRecord`: the l1 violation of the
+    nonlinear rows at the linearization point and where its largest row sits."""
+    rows = sub.violations(lin.data)
+    total = float(sum(v.sum() for v in rows.values()))
+    worst, where = 0.0, ''
+    for name, v in rows.items():
+        if v.size and v.max() > worst:
+            k, i = np.unravel_index(int(np.argmax(v)), v.shape)
+            worst, where = float(v[k, i]), f'{name}[k={k}, i={i}]'
+    return dict(violation=total, worst_row=where)
+
+
 def step(problem: ScpProblem, state: ScpState) -> ScpState:
     """One SCP iteration j -> j+1 (lines 3-12 of Algorithm 1), then the termination checks.
 
@@ -174,6 +187,7 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
                        f'linearization at iteration {j} (delta={delta_j:.3g}) produced '
                        f'non-finite values in {", ".join(bad)}', phase_ms=phase)
     sub = state.subproblem
+    diag = _violation(sub, lin)
     sub.update(state.z, lin.data, lin.objective, s.w_px, s.w_ep)
     res = sub.solve()
     t_end = time.perf_counter()
@@ -187,7 +201,7 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
     if not res.ok:
         rec = IterationRecord(j + 1, delta_j, res.J_px, res.J_ep, res.cost, status_str, ms,
                               elapsed, objective=res.objective, sub_iterations=res.iterations,
-                              linearize_timings=dict(lin.timings))
+                              linearize_timings=dict(lin.timings), **diag)
         return _finish(state, ScpStatus.SUBPROBLEM_FAILED,
                        f'subproblem of iteration {j + 1} (delta={delta_j:.3g}) failed: '
                        f'{res.message}', records=state.records + (rec,), phase_ms=phase)
@@ -206,7 +220,7 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
     rec = IterationRecord(j + 1, delta_j, res.J_px, res.J_ep, res.cost, status_str, ms, elapsed,
                           delta_next=up.delta, rule=up.rule, M=up.M, objective=res.objective,
                           sub_iterations=res.iterations, inaccurate=res.inaccurate,
-                          linearize_timings=dict(lin.timings))
+                          linearize_timings=dict(lin.timings), **diag)
     z = res.z.copy()
     z.setflags(write=False)
     key = _best_key(res.J_ep, delta_j, j + 1, s.eps_ep)

@@ -22,6 +22,12 @@ class IterationRecord:
         rule: 'bisect', 'hold' or 'shrink' ('' when failed); M: Algorithm 1's reference index.
         sub_iterations: Clarabel iterations; inaccurate: Clarabel AlmostSolved.
         linearize_timings: the problem's own timings dict from ``Linearization.timings``.
+        violation: l1 violation of the nonlinear rows at z_j, the point this subproblem was
+            linearized at (:meth:`ConvexSubproblem.penalty`, J_ep's units). J_ep measures the
+            linearized rows at z_{j+1}; a violation that stays well above J_ep from one
+            iteration to the next means the linearization does not predict the rows at the
+            step it takes (e.g. a foot at the kink of a Huber ramp).
+        worst_row: where the largest single row violation sits, ``'group[k=.., i=..]'``.
     """
 
     iteration: int
@@ -39,6 +45,8 @@ class IterationRecord:
     sub_iterations: int = 0
     inaccurate: bool = False
     linearize_timings: dict = field(default_factory=dict)
+    violation: float = float('nan')
+    worst_row: str = ''
 
 
 @dataclass(frozen=True)
