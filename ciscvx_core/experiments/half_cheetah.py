@@ -42,10 +42,14 @@ TASK_FILE = 'half_cheetah_flat.yaml'
 # Predictive-sampling parameters (documented in the README): 64 samples, 0.5 s horizon (10 env
 # steps), 6 cubic knots, knot noise 0.5 of the half control range for the baseline; the tracker
 # stays near the plan (noise 0.1, 0.3 s, 4 knots).
-BASELINE_SAMPLER = dict(n_samples=64, horizon_s=0.5, n_knots=6, spline='cubic', noise=0.5)
-TRACKING_SAMPLER = dict(n_samples=64, horizon_s=0.3, n_knots=4, spline='cubic', noise=0.1)
+# One sampling budget for both uses, so that the comparison is between objectives, not budgets.
+SAMPLER = dict(n_samples=256, horizon_s=1.0, n_knots=8, spline='cubic')
+BASELINE_SAMPLER = dict(SAMPLER, noise=0.5)
+TRACKING_SAMPLER = dict(SAMPLER, noise=0.25)
+# The warm start's rollout (--init rollout): the smaller budget the shipped task was tuned from.
+INIT_SAMPLER = dict(n_samples=64, horizon_s=0.5, n_knots=6, spline='cubic', noise=0.5)
 SWEEP_NOISE = (0.1, 0.25, 0.5, 0.75, 1.0)
-SWEEP_CTRL = (0.1, 0.2, 0.3, 0.4, 0.6, 0.8)
+SWEEP_CTRL = (0.1, 0.4, 0.6, 0.7, 0.75, 0.8, 0.9, 1.0)
 INIT_CTRL = 0.4                                  # warm start: a slow baseline gait
 METRIC_KEYS = ('env_reward', 'torque_cost', 'distance_m', 'max_abs_pitch', 'min_height', 'falls')
 NOT_CONVERGED_LABEL = ('NOT CONVERGED: tracking of the best SCP iterate of an unconverged '
@@ -295,7 +299,9 @@ def parse_args(argv=None):
                    help='baseline knot-noise scales to sweep ("" = none)')
     p.add_argument('--sweep-ctrl', default=','.join(map(str, SWEEP_CTRL)),
                    help='baseline control-cost weights to sweep ("" = none)')
-    p.add_argument('--samples', type=int, default=BASELINE_SAMPLER['n_samples'])
+    p.add_argument('--samples', type=int, default=SAMPLER['n_samples'],
+                   help='samples per replanning step of the baseline and the tracker (not of '
+                   'the warm start\'s rollout)')
     p.add_argument('--duration', type=float, default=DURATION_S)
     p.add_argument('--nthread', type=int, default=1, help='mujoco.rollout threads')
     p.add_argument('--quick', action='store_true',
@@ -323,7 +329,7 @@ def main(argv=None):
     t_start = time.perf_counter()
     traces = {}
 
-    # baseline runs, cached (the warm start's rollout is one of the sweep's) ----------------
+    # baseline runs, cached --------------------------------------------------------------------
     sweeps = {}
     default_w = ce.BaselineWeights()
     runs_cache = {}
@@ -351,8 +357,10 @@ def main(argv=None):
     elif not args.no_solve:
         init = None
         if args.init == 'rollout':
-            log(f'warm start: baseline rollout ctrl={args.init_ctrl:g}, seed {seeds[0]} ...')
-            m0, tr0 = baseline(head_noise, args.init_ctrl, seeds[0])
+            log(f'warm start: baseline rollout ctrl={args.init_ctrl:g}, seed {seeds[0]} '
+                f'({INIT_SAMPLER["n_samples"]} samples, {INIT_SAMPLER["horizon_s"]:g} s) ...')
+            m0, tr0 = run_baseline(model, seeds[0], ce.BaselineWeights(ctrl=args.init_ctrl),
+                                   INIT_SAMPLER, args.duration, args.nthread)
             init = (tr0, m0['actions'])
         limit = args.solve_iterations or 'the task file\'s'
         log(f'CI-SCvx solve of {args.task} ({limit} iteration limit, {args.init} '
@@ -360,8 +368,9 @@ def main(argv=None):
         plan_info, plan = solve_plan(args.task, args.solve_iterations, args.solve_time_limit,
                                      init_rollout=init)
         if init is not None:
-            plan_info['initialization'].update(noise=head_noise, ctrl_weight=args.init_ctrl,
-                                               seed=seeds[0], distance_m=m0['distance_m'])
+            plan_info['initialization'].update(ctrl_weight=args.init_ctrl, seed=seeds[0],
+                                               sampler=INIT_SAMPLER,
+                                               distance_m=m0['distance_m'])
         np.savez(os.path.join(args.out, 'ci_scvx_solution.npz'), **plan)
         log(f'  status {plan_info["status"]}: {plan_info["message"]}')
 
