@@ -77,9 +77,9 @@ clean:
 
 # HalfCheetah study (issue 6, paper Sec. VI-C): CI-SCvx solve, its predictive-sampling tracking
 # and the predictive-sampling baseline (with its sweep), scored by Gymnasium's HalfCheetah-v5;
-# with the shipped task ~24 min on 2 cores (measured: 1416 s; Algorithm 1 751 iterations and the
-# refinement's 130, solve 994 s; the baseline sweep ~6 min); CHEETAH_ARGS=--quick is a smoke
-# test. Outputs under out/cheetah/ (cheetah.json, cheetah.html, frames).
+# with the shipped task ~20 min on 2 cores (measured: 1181 s; the baseline sweep ~7 min, then
+# the solve, 629 + 23 SCP iterations, 661 s); CHEETAH_ARGS=--quick is a smoke test. Outputs
+# under out/cheetah/ (cheetah.json, cheetah.html, frames).
 CHEETAH_ARGS ?=
 .PHONY: cheetah
 cheetah: setup

@@ -15,13 +15,14 @@ goal:
 horizon: {min: 3.2, max: 3.2}
 # Solver (measured 2026-12-12; ciscvx_core/experiments/README.md): with the paper's N = 15, J_px
 # cycles at 0.07-0.5 at delta_min on this 14 kg, 7-link model. N = 29 (0.11 s intervals), started
-# from a baseline rollout (the experiment's --init). ramp 1e-2 (default 1e-3): with the narrow
+# from a baseline run (the experiment's --init rollout). ramp 1e-2 (default 1e-3): with the narrow
 # Huber ramp of the non-penetration path constraint (13), a loaded foot resting at sd ~ 0 sits on
 # the ramp's kink, and at delta_min every full step restored the linearized rows only to land at a
 # new violation of the same size (period two, the same interval's penetration row each time):
 # Algorithm 1 needed 2101 iterations for J_px <= 1e-4 and the refinement did not converge in
-# 1000. With 1e-2 both converge (751 + 130 iterations) and the plan still passes the 1 mm
-# penetration check (0.55 mm). eps_px 1e-4 (the default 1e-6 is a step of 1e-3 of the scales).
+# 1000. With 1e-2 both converge (751 + 130 iterations from that slow warm start; 629 + 23 from
+# the experiment's warm-start rule) and the plan still passes the 1 mm penetration check
+# (0.55 / 0.66 mm). eps_px 1e-4 (the default 1e-6 is a step of 1e-3 of the scales).
 # The mode-fixed refinement holds its stance bounds on 20 RK substeps per interval
 # (refine_substeps; on the 10 of the dynamics the loaded feet slipped at twice the bound).
 # Intervals may stretch to 1.5x nominal (with t_min = t_max, dilation_max = 1 would freeze every

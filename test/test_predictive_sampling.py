@@ -281,3 +281,21 @@ def test_command_contract_labels_an_unconverged_plan(tmp_path, q0):
     again, _ = ce.evaluate_actions(best['actions'], best['seed'])
     assert again['env_reward'] == pytest.approx(best['env_reward'], abs=1e-12)
     assert os.path.exists(out / 'rollouts.npz')
+
+
+def test_warm_start_is_the_cheapest_fall_free_run_near_the_goal():
+    def run(d, t, falls=0):
+        return (dict(distance_m=d, torque_cost=t, falls=falls), None)
+    runs = {(0.1, 0.1, 0): run(1.4, 17000.0),           # too short
+            (0.1, 0.1, 1): run(3.19, 20114.0),          # within 10 % of 3.2 m: the pick
+            (0.1, 0.1, 2): run(3.23, 27136.0),
+            (0.5, 0.8, 0): run(3.5, 15000.0, falls=1),  # cheapest, but it fell
+            (0.5, 0.1, 0): run(8.7, 67320.0),           # too far
+            (0.5, 1.0, 2): run(3.98, 29447.0)}
+    assert hc.pick_warm_start(runs, 3.2) == (0.1, 0.1, 1)
+    # none near enough: the one closest to the goal
+    assert hc.pick_warm_start({k: runs[k] for k in [(0.1, 0.1, 0), (0.5, 0.1, 0)]},
+                              3.2) == (0.1, 0.1, 0)
+    with pytest.raises(ValueError, match='no baseline run'):
+        hc.pick_warm_start({}, 3.2)
+    assert hc.task_distance(hc.default_task()) == pytest.approx(3.2)

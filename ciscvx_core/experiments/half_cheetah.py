@@ -46,11 +46,12 @@ TASK_FILE = 'half_cheetah_flat.yaml'
 SAMPLER = dict(n_samples=256, horizon_s=1.0, n_knots=8, spline='cubic')
 BASELINE_SAMPLER = dict(SAMPLER, noise=0.5)
 TRACKING_SAMPLER = dict(SAMPLER, noise=0.25)
-# The warm start's rollout (--init rollout): the smaller budget the shipped task was tuned from.
-INIT_SAMPLER = dict(n_samples=64, horizon_s=0.5, n_knots=6, spline='cubic', noise=0.5)
 SWEEP_NOISE = (0.1, 0.25, 0.5, 0.75, 1.0)
 SWEEP_CTRL = (0.1, 0.4, 0.6, 0.7, 0.75, 0.8, 0.9, 1.0)
-INIT_CTRL = 0.4                                  # warm start: a slow baseline gait
+INIT_TOLERANCE = 0.1         # a warm start's distance is within 10 % of the goal distance
+WARM_START_RULE = ('the least-torque fall-free baseline run (over the sweep\'s settings and '
+                   f'seeds) whose distance is within {100 * INIT_TOLERANCE:g} % of the goal '
+                   'distance, else the run closest to it')
 METRIC_KEYS = ('env_reward', 'torque_cost', 'distance_m', 'max_abs_pitch', 'min_height', 'falls')
 NOT_CONVERGED_LABEL = ('NOT CONVERGED: tracking of the best SCP iterate of an unconverged '
                        'CI-SCvx solve; not a CI-SCvx result')
@@ -160,6 +161,36 @@ def reference_from_rollout(model, trace, actions, goal_x=None):
             qvel[:, vx] *= scale
     return ReferenceMotion(t=np.asarray(trace['t'], dtype=float), qpos=qpos, qvel=qvel,
                            tau=tau, contact=contact[:, order])
+
+
+def task_distance(task_path):
+    """Forward distance (m) the task's goal asks for: goal root x minus initial root x."""
+    from .. import pipeline
+    from ..io.tasks import load_task_file
+    task, _, model = load_task_file(task_path, pipeline.robot_model)
+    i = int(model.root_qposadr[0])
+    gx = float(task.goal_qpos[i])
+    if not np.isfinite(gx):
+        raise ValueError(f'{task_path}: the goal does not fix the forward position')
+    return gx - float(task.initial_qpos[i])
+
+
+def pick_warm_start(runs, goal_distance, tolerance=INIT_TOLERANCE):
+    """The key of the baseline run to warm-start the solve from (``WARM_START_RULE``).
+
+    ``runs``: {(noise, ctrl, seed): (metrics, trace)}. Among the runs without a fall whose
+    distance is within ``tolerance`` (relative) of ``goal_distance``, the one with the least
+    torque cost (its travel is scaled to the goal by :func:`reference_from_rollout`, so it should
+    not be far off); when there is none, the run whose distance is closest to the goal.
+    """
+    if not runs:
+        raise ValueError('no baseline run to warm-start from')
+    ok = [k for k, (m, _) in runs.items()
+          if m['falls'] == 0 and abs(m['distance_m'] - goal_distance)
+          <= tolerance * abs(goal_distance)]
+    if ok:
+        return min(ok, key=lambda k: (runs[k][0]['torque_cost'], k))
+    return min(runs, key=lambda k: (abs(runs[k][0]['distance_m'] - goal_distance), k))
 
 
 def solve_plan(task_path, max_iterations=None, time_limit_s=None, init_rollout=None):
@@ -288,11 +319,8 @@ def parse_args(argv=None):
                    'max_iterations)')
     p.add_argument('--solve-time-limit', type=float, default=0.0, help='s, 0 = none')
     p.add_argument('--init', choices=('rollout', 'naive'), default='rollout',
-                   help='start the solve from a baseline rollout (default) or from the naive '
-                   'guess of the paper (Sec. VI)')
-    p.add_argument('--init-ctrl', type=float, default=INIT_CTRL,
-                   help=f'control-cost weight of the warm start\'s baseline rollout (default '
-                   f'{INIT_CTRL:g}: a slow gait; its forward travel is scaled to the goal)')
+                   help='start the solve from a baseline run of the sweep (default; '
+                   f'{WARM_START_RULE}) or from the naive guess of the paper (Sec. VI)')
     p.add_argument('--seeds', default='0,1,2', help='env.reset seeds; the first is the '
                    'headline run')
     p.add_argument('--sweep-noise', default=','.join(map(str, SWEEP_NOISE)),
@@ -349,32 +377,7 @@ def main(argv=None):
 
     head_noise, head_ctrl = base_sampler['noise'], default_w.ctrl
 
-    # 1. CI-SCvx plan -------------------------------------------------------------------------
-    plan_info, plan = None, None
-    if args.plan:
-        plan_info, plan = load_plan(args.plan)
-        log(f'plan {args.plan}: status {plan_info["status"]}')
-    elif not args.no_solve:
-        init = None
-        if args.init == 'rollout':
-            log(f'warm start: baseline rollout ctrl={args.init_ctrl:g}, seed {seeds[0]} '
-                f'({INIT_SAMPLER["n_samples"]} samples, {INIT_SAMPLER["horizon_s"]:g} s) ...')
-            m0, tr0 = run_baseline(model, seeds[0], ce.BaselineWeights(ctrl=args.init_ctrl),
-                                   INIT_SAMPLER, args.duration, args.nthread)
-            init = (tr0, m0['actions'])
-        limit = args.solve_iterations or 'the task file\'s'
-        log(f'CI-SCvx solve of {args.task} ({limit} iteration limit, {args.init} '
-            'initialization) ...')
-        plan_info, plan = solve_plan(args.task, args.solve_iterations, args.solve_time_limit,
-                                     init_rollout=init)
-        if init is not None:
-            plan_info['initialization'].update(ctrl_weight=args.init_ctrl, seed=seeds[0],
-                                               sampler=INIT_SAMPLER,
-                                               distance_m=m0['distance_m'])
-        np.savez(os.path.join(args.out, 'ci_scvx_solution.npz'), **plan)
-        log(f'  status {plan_info["status"]}: {plan_info["message"]}')
-
-    # 2. baseline sweep (the headline baseline is the default setting, first seed) -----------
+    # 1. baseline sweep (the headline baseline is the default setting, first seed) -----------
     log('predictive-sampling baseline ...')
     for name, values in (('noise', _floats(args.sweep_noise)), ('ctrl', _floats(args.sweep_ctrl))):
         if not values:
@@ -393,6 +396,32 @@ def main(argv=None):
     ps_baseline = dict(ps_baseline)
     ps_baseline.update(env=dict(id=ce.ENV_ID, dt=ps_baseline['dt'], duration_s=args.duration),
                        all_seeds=summarize([r[0] for r in head_runs]), sweep=sweeps)
+
+    # 2. CI-SCvx plan, warm-started from one of the sweep's runs ----------------------------
+    plan_info, plan = None, None
+    if args.plan:
+        plan_info, plan = load_plan(args.plan)
+        log(f'plan {args.plan}: status {plan_info["status"]}')
+    elif not args.no_solve:
+        init, key = None, None
+        if args.init == 'rollout':
+            goal = task_distance(args.task)
+            key = pick_warm_start(runs_cache, goal)
+            m0, tr0 = runs_cache[key]
+            log(f'warm start: baseline run noise={key[0]:g} ctrl={key[1]:g} seed={key[2]} '
+                f'({m0["distance_m"]:.2f} m, torque {m0["torque_cost"]:.0f}; goal {goal:.2f} m)')
+            init = (tr0, m0['actions'])
+        limit = args.solve_iterations or 'the task file\'s'
+        log(f'CI-SCvx solve of {args.task} ({limit} iteration limit, {args.init} '
+            'initialization) ...')
+        plan_info, plan = solve_plan(args.task, args.solve_iterations, args.solve_time_limit,
+                                     init_rollout=init)
+        if init is not None:
+            plan_info['initialization'].update(
+                rule=WARM_START_RULE, noise=key[0], ctrl_weight=key[1], seed=key[2],
+                distance_m=m0['distance_m'], torque_cost=m0['torque_cost'])
+        np.savez(os.path.join(args.out, 'ci_scvx_solution.npz'), **plan)
+        log(f'  status {plan_info["status"]}: {plan_info["message"]}')
 
     # 3. tracking ----------------------------------------------------------------------------
     tracked = dict(status='not_run', valid=False, converged=False,
