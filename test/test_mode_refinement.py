@@ -51,14 +51,20 @@ def test_fixed_delta_settings():
         ScpSettings(delta0=1e-3, delta_min=1e-3)
 
 
-@pytest.fixture(scope='module')
-def refinement_problem():
-    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12)
+def _monopod_task(settings):
+    """The small monopod task of these tests: 0.3 m forward on flat ground in 0.4-1 s."""
     model = robot_model('monopod', settings)
     goal = np.full(model.nq_mj, np.nan)
     goal[0] = model.default_qpos[0] + 0.3
     task = make_task(model, terrain={'kind': 'flat'}, initial_qpos=model.default_qpos,
                      goal_qpos=goal, t_min=0.4, t_max=1.0)
+    return model, task
+
+
+@pytest.fixture(scope='module')
+def refinement_problem():
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12)
+    model, task = _monopod_task(settings)
     return build_problem(task, settings, model, stance=True)
 
 
@@ -111,11 +117,7 @@ def test_refinement_runs_at_fixed_delta_with_its_own_tolerances(monkeypatch, ref
     from ciscvx_core import pipeline, scp
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=2,
                               refine_eps_px=refine_eps_px, refine_max_iterations=7)
-    model = robot_model('monopod', settings)
-    goal = np.full(model.nq_mj, np.nan)
-    goal[0] = model.default_qpos[0] + 0.3
-    task = make_task(model, terrain={'kind': 'flat'}, initial_qpos=model.default_qpos,
-                     goal_qpos=goal, t_min=0.4, t_max=1.0)
+    model, task = _monopod_task(settings)
     problem = build_problem(task, settings, model)
     res = scp.solve(problem, problem.initial_guess(), settings.scp())
     seen = {}
@@ -165,11 +167,7 @@ def test_a_verification_failure_keeps_the_refinement_note(monkeypatch):
     says both (the verification report replaced the note before)."""
     from ciscvx_core import pipeline, scp
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12)
-    model = robot_model('monopod', settings)
-    goal = np.full(model.nq_mj, np.nan)
-    goal[0] = model.default_qpos[0] + 0.3
-    task = make_task(model, terrain={'kind': 'flat'}, initial_qpos=model.default_qpos,
-                     goal_qpos=goal, t_min=0.4, t_max=1.0)
+    model, task = _monopod_task(settings)
     stages = []
 
     def fake_solve(problem, z0, ps, callback=None, should_stop=None):

@@ -39,10 +39,10 @@ from .predictive_sampling import (PlanReference, PlanTracker,  # noqa: E402
 DURATION_S = 3.2
 FRAME_SKIP = 5                                   # HalfCheetah-v5
 TASK_FILE = 'half_cheetah_flat.yaml'
-# Predictive-sampling parameters (documented in the README): 64 samples, 0.5 s horizon (10 env
-# steps), 6 cubic knots, knot noise 0.5 of the half control range for the baseline; the tracker
-# stays near the plan (noise 0.1, 0.3 s, 4 knots).
-# One sampling budget for both uses, so that the comparison is between objectives, not budgets.
+# Predictive-sampling parameters (documented in the experiments README): one budget for both
+# uses, so that the comparison is between objectives, not budgets: 256 samples, 1.0 s horizon
+# (20 env steps), 8 cubic knots; knot noise (of the half control range) 0.5 for the baseline,
+# 0.25 for tracking (with 0.3 s and 64 samples the tracker lost the plan, see the README).
 SAMPLER = dict(n_samples=256, horizon_s=1.0, n_knots=8, spline='cubic')
 BASELINE_SAMPLER = dict(SAMPLER, noise=0.5)
 TRACKING_SAMPLER = dict(SAMPLER, noise=0.25)
@@ -328,8 +328,7 @@ def parse_args(argv=None):
     p.add_argument('--sweep-ctrl', default=','.join(map(str, SWEEP_CTRL)),
                    help='baseline control-cost weights to sweep ("" = none)')
     p.add_argument('--samples', type=int, default=SAMPLER['n_samples'],
-                   help='samples per replanning step of the baseline and the tracker (not of '
-                   'the warm start\'s rollout)')
+                   help='samples per replanning step of the baseline and the tracker')
     p.add_argument('--duration', type=float, default=DURATION_S)
     p.add_argument('--nthread', type=int, default=1, help='mujoco.rollout threads')
     p.add_argument('--quick', action='store_true',
