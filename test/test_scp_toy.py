@@ -232,8 +232,9 @@ def test_violations_are_the_slack_the_rows_need_at_the_linearization_point():
     rows = sub.violations(data)
     np.testing.assert_allclose(rows['eq'], [[0.6], [0.2]])
     np.testing.assert_allclose(rows['le'], [[0.5, 0.0]])
-    assert sub.penalty(data) == pytest.approx(1.3)
+    penalty = sum(v.sum() for v in rows.values())
+    assert penalty == pytest.approx(1.3)
     # ... the l1 slack the subproblem reports when a heavy proximal term keeps it at zbar
     sub.update(np.zeros(2), data, Objective(np.zeros(2), np.zeros(2)), 1e6, 1e-9)
     res = sub.solve()
-    assert res.ok and res.J_ep == pytest.approx(sub.penalty(data), rel=1e-6)
+    assert res.ok and res.J_ep == pytest.approx(penalty, rel=1e-6)

@@ -331,7 +331,7 @@ class ConvexSubproblem:
         Returns {penalized group name: (K, r) array}: ``rs |g(zbar)|`` for linearized
         equalities, ``rs max(g(zbar), 0)`` for linearized inequalities (``g = data[name].value``,
         rs the group's row scale), in J_ep's row-scaled units: the slack each row would need
-        at ``z = zbar``.
+        at ``z = zbar``; their sum is the l1 penalty of the nonlinear rows there.
         """
         out = {}
         for c in self._penalized:
@@ -339,10 +339,6 @@ class ConvexSubproblem:
             r = g.row_scale * np.asarray(data[c.name].value, dtype=float)
             out[c.name] = np.abs(r) if c.kind == 'linearized_eq' else np.maximum(r, 0.0)
         return out
-
-    def penalty(self, data: dict) -> float:
-        """The l1 penalty of the nonlinear rows at zbar: the sum of :meth:`violations`."""
-        return float(sum(v.sum() for v in self.violations(data).values()))
 
     def reset_solver(self):
         """Forget the held Clarabel solver (the next solve builds a fresh one)."""

@@ -23,10 +23,10 @@ class IterationRecord:
         sub_iterations: Clarabel iterations; inaccurate: Clarabel AlmostSolved.
         linearize_timings: the problem's own timings dict from ``Linearization.timings``.
         violation: l1 violation of the nonlinear rows at z_j, the point this subproblem was
-            linearized at (:meth:`ConvexSubproblem.penalty`, J_ep's units). J_ep measures the
-            linearized rows at z_{j+1}; a violation that stays well above J_ep from one
-            iteration to the next means the linearization does not predict the rows at the
-            step it takes (e.g. a foot at the kink of a Huber ramp).
+            linearized at (the sum of :meth:`ConvexSubproblem.violations`, J_ep's units).
+            J_ep measures the linearized rows at z_{j+1}; a violation that stays well above
+            J_ep from one iteration to the next means the linearization does not predict the
+            rows at the step it takes (e.g. a foot at the kink of a Huber ramp).
         worst_row: where the largest single row violation sits, ``'group[k=.., i=..]'``.
     """
 
