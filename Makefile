@@ -65,7 +65,7 @@ BENCH_ARGS ?= --iterations 20 --nodes-list 10,15,30,60
 bench: setup
 	@mkdir -p out/bench
 	set -eo pipefail; for r in $(BENCH_ROBOTS); do \
-	  $(PY) -m ciscvx_core bench --robot $$r $(BENCH_ARGS) --json out/bench/$$r.json \
+	  $(PY) -m benchmarks.bench_iteration --robot $$r $(BENCH_ARGS) --json out/bench/$$r.json \
 	    | tee out/bench/$$r.txt; \
 	done
 

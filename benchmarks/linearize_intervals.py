@@ -4,25 +4,20 @@ For each robot: one ``jit(vmap(interval_sensitivities))`` of the state derivativ
 N - 1 = 14 intervals with 10 RK4 substeps each; prints the compile time (persistent compile
 cache disabled) and the median per-call time over 20 calls.
 
-    .venv/bin/python benchmarks/linearize_intervals.py [--robots monopod biped half_cheetah]
+    .venv/bin/python -m benchmarks.linearize_intervals [--robots monopod biped half_cheetah]
 """
 import argparse
-import os
 import statistics
-import sys
 import time
 
-# run from a checkout: prefer the repository's ciscvx_core over an installed copy
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import ciscvx_core  # noqa: F401  (float64 and XLA flags before jax is used)
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import ciscvx_core  # noqa: E402,F401  (float64 and XLA flags before jax is used)
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ciscvx_core import dynamics as D  # noqa: E402
-from ciscvx_core.dynamics import check  # noqa: E402
-from ciscvx_core.robots import ROBOT_NAMES, load_robot  # noqa: E402
+from ciscvx_core import dynamics as D
+from ciscvx_core.dynamics import check
+from ciscvx_core.robots import ROBOT_NAMES, load_robot
 
 
 def batch(model, n_int, rng):

@@ -1,7 +1,7 @@
 """Structural sparsity patterns (``transcription/sparsity.py``): nnz and Clarabel time, dense vs
 patterned, on the same recorded SCP iterates.
 
-    PYTHONPATH=. .venv/bin/python benchmarks/sparsity_patterns.py --iterations 8 [--fresh]
+    .venv/bin/python -m benchmarks.sparsity_patterns --iterations 8 [--fresh]
 
 Per robot: the bench task (flat, root 1 m forward, N = 15, 10 substeps, paper settings), K SCP
 iterations of the product path (dense terms) are recorded; then two ConvexSubproblems (dense,
@@ -20,17 +20,17 @@ import numpy as np
 
 def run(robot, iterations, nodes=15, substeps=10, fresh=False):
     from ciscvx_core import scp
-    from ciscvx_core.bench import _Recorder, forward_task
     from ciscvx_core.canonical import ConvexSubproblem
     from ciscvx_core.config import SolverSettings
     from ciscvx_core.pipeline import build_problem, robot_model
     from ciscvx_core.transcription.sparsity import group_patterns, with_patterns
+    from .bench_iteration import forward_task
     settings = SolverSettings().replace(nodes=nodes, substeps=substeps,
                                         max_iterations=max(iterations, 1))
     model = robot_model(robot, settings)
     problem = build_problem(forward_task(model), settings, model)
     problem.warmup()
-    rec = _Recorder(problem)
+    rec = scp.RecordingProblem(problem)
     state = scp.init(rec, problem.initial_guess(), settings.scp())
     while not state.done and len(state.records) < iterations:
         state = scp.step(rec, state)

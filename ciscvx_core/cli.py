@@ -1,80 +1,46 @@
 """Command-line interface of ciscvx_core: ``python -m ciscvx_core <command> ...``.
 
-Each subcommand is one entry of :data:`COMMANDS`: ``name -> (help, add_arguments, run)``, where
-``add_arguments(parser)`` declares its options and ``run(args)`` returns the exit code. Add a
-command by writing those two functions and registering them with :func:`register`.
+:data:`COMMANDS` is the whole command table: ``name -> (module, help)``. Each command module
+defines ``add_arguments(parser)`` (its options) and ``run(args)`` (returns the exit code). A
+command's module is imported only when that command is parsed (to run it, or for its ``--help``),
+so ``python -m ciscvx_core --help`` imports none of them. Add a command by writing such a module
+and adding one row here.
+
+The iteration benchmark against CVXPY is not a command of the product: it lives in the
+repository's ``benchmarks/`` (``python -m benchmarks.bench_iteration``), since it needs CVXPY.
 """
 import argparse
+import importlib
 import sys
 
-COMMANDS = {}
+COMMANDS = {
+    'check-dynamics': ('ciscvx_core.dynamics.check',
+                       'compare the JAX dynamics with MuJoCo (exit code 0 = pass)'),
+    'solve': ('ciscvx_core.io.solve_command',
+              'solve a task file with CI-SCvx and write summary.json, solution.npz and figures'),
+}
 
 
-def register(name, help_text, add_arguments, run):
-    COMMANDS[name] = (help_text, add_arguments, run)
+def _command_of(argv):
+    """The command named in ``argv`` (its first positional argument), or None."""
+    return next((a for a in argv if not a.startswith('-')), None)
 
 
-# ---- check-dynamics
-
-def _check_dynamics_args(p):
-    from .robots import ROBOT_NAMES
-    p.add_argument('--robot', required=True,
-                   help='robot name (%s) or MJCF path' % ', '.join(ROBOT_NAMES))
-    p.add_argument('--samples', type=int, default=100, help='random states (default 100)')
-    p.add_argument('--trajectories', type=int, default=4,
-                   help='free-flight simulations of --duration s (default 4)')
-    p.add_argument('--duration', type=float, default=1.0, help='free-flight time [s]')
-    p.add_argument('--dt', type=float, default=1e-4, help='RK4 step of both simulators [s]')
-    p.add_argument('--seed', type=int, default=0)
-
-
-def _check_dynamics_run(args):
-    from .dynamics.check import check_dynamics
-    from .robots import load_robot
-    try:
-        model = load_robot(args.robot)
-    except ValueError as e:
-        print('check-dynamics: %s' % e, file=sys.stderr)
-        return 2
-    rep = check_dynamics(model, samples=args.samples, trajectories=args.trajectories,
-                         seed=args.seed, duration=args.duration, dt=args.dt)
-    print('\n'.join(rep.lines()))
-    return 0 if rep.ok else 1
-
-
-register('check-dynamics', 'compare the JAX dynamics with MuJoCo (exit code 0 = pass)',
-         _check_dynamics_args, _check_dynamics_run)
-
-
-# ---- solve
-
-def _solve_args(p):
-    from .io import solve_command
-    solve_command.add_arguments(p)
-
-
-def _solve_run(args):
-    from .io import solve_command
-    return solve_command.run(args)
-
-
-register('solve', 'solve a task file with CI-SCvx and write summary.json, solution.npz and '
-         'figures', _solve_args, _solve_run)
-
-
-def build_parser():
+def build_parser(command=None):
+    """The argument parser; only ``command``'s module is imported, to declare its options."""
     parser = argparse.ArgumentParser(prog='python -m ciscvx_core',
                                      description='CI-SCvx solver core tools')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
     sub.required = True
-    for name, (help_text, add_arguments, _) in COMMANDS.items():
-        add_arguments(sub.add_parser(name, help=help_text, description=help_text))
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if name == command:
+            importlib.import_module(module).add_arguments(p)
     return parser
 
 
 def main(argv=None):
-    args = build_parser().parse_args(argv)
-    return COMMANDS[args.command][2](args)
-
-
-from . import bench  # noqa: E402,F401  (registers the 'bench' command)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = _command_of(argv)
+    args = build_parser(command if command in COMMANDS else None).parse_args(argv)
+    return importlib.import_module(COMMANDS[args.command][0]).run(args)

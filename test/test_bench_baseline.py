@@ -18,6 +18,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+from benchmarks import bench_iteration  # noqa: E402
 from benchmarks import cvxpy_baseline as cb  # noqa: E402
 from ciscvx_core.canonical import Objective, SubproblemSettings  # noqa: E402
 
@@ -64,14 +65,13 @@ def monopod_iterates():
     linearizations at the initial guesses of seeds 0 and 1 (delta 1 and 0.5). Two initial guesses
     rather than an SCP step: the transcription is being tuned and its second small-N subproblem
     currently ends in a Clarabel numerical error (for CVXPY's Clarabel as well)."""
-    from ciscvx_core import bench
     from ciscvx_core.canonical import ConvexSubproblem
     from ciscvx_core.config import SolverSettings
     from ciscvx_core.pipeline import build_problem, robot_model
     # RK4: two RKF5 steps of ~0.15 s overflow at these naive iterates (see integrator_order)
     settings = SolverSettings(nodes=5, substeps=2, integrator_order=4)
     model = robot_model('monopod', settings)
-    problem = build_problem(bench.forward_task(model), settings, model)
+    problem = build_problem(bench_iteration.forward_task(model), settings, model)
     sub = ConvexSubproblem(problem.layout, problem.groups, SubproblemSettings(
         tol_gap_abs=TOL, tol_gap_rel=TOL, tol_feas=TOL))
     spec = cb.spec_from_problem(problem.layout, problem.groups, W_PX, W_EP_REAL, CLARABEL)

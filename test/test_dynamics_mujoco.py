@@ -44,13 +44,22 @@ def test_check_detects_missing_armature(robot, states):
     assert err.max() > 1e-3
 
 
-def test_check_dynamics_report_and_cli(capsys):
+def test_check_dynamics_report_and_cli(capsys, tmp_path):
+    import json
     from ciscvx_core.cli import main
+    path = tmp_path / 'figures' / 'check.json'
     rc = main(['check-dynamics', '--robot', 'monopod', '--samples', '20', '--trajectories', '1',
-               '--duration', '0.2'])
+               '--duration', '0.2', '--json', str(path)])
     out = capsys.readouterr().out
     assert rc == 0, out
     assert 'max relative qacc error' in out and 'PASS' in out
+    rep = json.loads(path.read_text())
+    assert rep['robot'] == 'monopod' and rep['ok'] is True
+    assert (rep['samples'], rep['trajectories'], rep['duration_s']) == (20, 1, 0.2)
+    assert rep['bounds'] == check.BOUNDS and set(rep['passed']) == set(check.BOUNDS)
+    for name, bound in check.BOUNDS.items():
+        assert 0 <= rep[name] < bound and rep['passed'][name] is True
+    assert '%.3e' % rep['qacc_rel_err'] in out        # the figures printed are the ones written
 
 
 def test_default_pose_stands_on_floor(robot):

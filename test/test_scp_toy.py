@@ -101,6 +101,26 @@ def test_step_is_pure_and_matches_solve():
     assert s2.iteration == 2 and s2.delta == pytest.approx(SETTINGS.alpha * SETTINGS.delta0)
 
 
+def test_recording_problem_keeps_every_linearization_and_changes_nothing():
+    z0 = np.array([0.5, 0.5])
+    plain = scp.solve(Toy(), z0, SETTINGS)
+    rec = scp.RecordingProblem(Toy())
+    assert isinstance(rec, ScpProblem) and rec.calls == 0     # forwards other attributes
+    state, points = scp.init(rec, z0, SETTINGS), []
+    while not state.done:
+        points.append((state.z, state.delta))
+        state = scp.step(rec, state)
+    res = scp.result(state)
+    np.testing.assert_array_equal(res.z, plain.z)
+    assert res.iterations == plain.iterations == len(rec.log) == len(points)
+    for entry, (z, delta) in zip(rec.log, points):
+        assert isinstance(entry, scp.RecordedLinearization)
+        zbar, d, lin = entry                                     # unpacks as a tuple
+        np.testing.assert_array_equal(zbar, z)
+        assert d == delta and isinstance(lin, Linearization)
+    assert rec.log[0].zbar is not z0                             # a copy
+
+
 def test_should_stop_cancels_and_returns_best_iterate():
     n_stop = 6
     seen = []

@@ -8,8 +8,15 @@ random torques within their bounds, with MuJoCo's contacts and joint limits disa
     integrator, both at the same small step (default 1e-4 s), compared at 10 checkpoints;
 (c) contact point positions and velocities against MuJoCo's kinematics of the same body points
     (``xpos``/``xmat`` and ``mj_jac``).
+
+The command ``python -m ciscvx_core check-dynamics --robot NAME [--json FILE]`` is
+:func:`add_arguments` / :func:`run` (see :mod:`ciscvx_core.cli`); ``--json`` writes
+:meth:`CheckReport.as_dict`.
 """
-from dataclasses import dataclass
+import json
+import os
+import sys
+from dataclasses import asdict, dataclass
 
 import jax
 import jax.numpy as jnp
@@ -25,6 +32,9 @@ from .terrain import Terrain
 QACC_BOUND = 1e-6
 TRAJ_BOUND = 1e-3
 KIN_BOUND = 1e-9
+# the bound of each figure of a CheckReport (a figure passes when it is below its bound)
+BOUNDS = dict(qacc_rel_err=QACC_BOUND, traj_qpos_err=TRAJ_BOUND, traj_qvel_rel_err=TRAJ_BOUND,
+              contact_pos_err=KIN_BOUND, contact_vel_err=KIN_BOUND)
 
 
 def mujoco_model(model, *, free_flight=True):
@@ -164,9 +174,14 @@ class CheckReport:
 
     @property
     def ok(self):
-        return (self.qacc_rel_err < QACC_BOUND and self.traj_qpos_err < TRAJ_BOUND
-                and self.traj_qvel_rel_err < TRAJ_BOUND and self.contact_pos_err < KIN_BOUND
-                and self.contact_vel_err < KIN_BOUND)
+        return all(getattr(self, k) < b for k, b in BOUNDS.items())
+
+    def as_dict(self):
+        """JSON-ready figures: the fields, ``bounds`` (figure name -> bound), ``passed``
+        (figure name -> below its bound) and ``ok`` (all passed)."""
+        return dict(asdict(self), bounds=dict(BOUNDS),
+                    passed={k: bool(getattr(self, k) < b) for k, b in BOUNDS.items()},
+                    ok=bool(self.ok))
 
     def lines(self):
         def row(label, val, bound):
@@ -194,3 +209,41 @@ def check_dynamics(model, *, samples=100, trajectories=4, seed=0, duration=1.0, 
                        qacc_rel_err=float(eq.max()), traj_qpos_err=float(tp.max()),
                        traj_qvel_rel_err=float(tv.max()), contact_pos_err=float(cp.max()),
                        contact_vel_err=float(cv.max()))
+
+
+# ---- the ``check-dynamics`` command
+
+def add_arguments(p):
+    """Options of ``python -m ciscvx_core check-dynamics``."""
+    from ..robots import ROBOT_NAMES
+    p.add_argument('--robot', required=True,
+                   help='robot name (%s) or MJCF path' % ', '.join(ROBOT_NAMES))
+    p.add_argument('--samples', type=int, default=100, help='random states (default 100)')
+    p.add_argument('--trajectories', type=int, default=4,
+                   help='free-flight simulations of --duration s (default 4)')
+    p.add_argument('--duration', type=float, default=1.0, help='free-flight time [s]')
+    p.add_argument('--dt', type=float, default=1e-4, help='RK4 step of both simulators [s]')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--json', default=None, metavar='FILE',
+                   help='also write the report\'s figures, bounds and result to FILE')
+
+
+def run(args):
+    """Run the check for ``args.robot``, print the report; exit code 0 = pass, 1 = fail,
+    2 = unknown robot."""
+    from ..robots import load_robot
+    try:
+        model = load_robot(args.robot)
+    except ValueError as e:
+        print('check-dynamics: %s' % e, file=sys.stderr)
+        return 2
+    rep = check_dynamics(model, samples=args.samples, trajectories=args.trajectories,
+                         seed=args.seed, duration=args.duration, dt=args.dt)
+    print('\n'.join(rep.lines()))
+    if args.json:
+        out = dict(rep.as_dict(), duration_s=args.duration, dt_s=args.dt, seed=args.seed)
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, 'w') as f:
+            json.dump(out, f, indent=1)
+        print('wrote %s' % args.json)
+    return 0 if rep.ok else 1

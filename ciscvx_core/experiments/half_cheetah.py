@@ -58,16 +58,20 @@ NOT_CONVERGED_LABEL = ('NOT CONVERGED: tracking of the best SCP iterate of an un
 
 
 def default_task():
-    """``config/half_cheetah_flat.yaml`` of the working tree, else of the installed package."""
+    """``config/half_cheetah_flat.yaml`` of the current directory, else of the working tree this
+    module lies in. Raises ``FileNotFoundError`` (naming both places and ``--task``) when neither
+    exists, e.g. for an installed package run outside the repository."""
+    here = os.path.join(os.getcwd(), 'config', TASK_FILE)
     repo = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
         os.path.abspath(__file__)))), 'config', TASK_FILE)
-    if os.path.exists(repo):
-        return repo
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        return os.path.join(get_package_share_directory('ciscvx_ros'), 'config', TASK_FILE)
-    except Exception:                 # no ament index: report the working-tree path
-        return repo
+    places = list(dict.fromkeys((here, repo)))
+    for path in places:
+        if os.path.isfile(path):
+            return path
+    raise FileNotFoundError(
+        f'no task file {TASK_FILE} (looked for {" and ".join(places)}); run from the '
+        f'repository root or pass --task PATH (an installed package ships it as '
+        f'<prefix>/share/ciscvx_ros/config/{TASK_FILE})')
 
 
 def log(msg):
@@ -311,7 +315,8 @@ def parse_args(argv=None):
                                 description=__doc__.split('\n\n')[0])
     p.add_argument('--out', required=True, help='output directory')
     p.add_argument('--task', default=None, help='CI-SCvx task file (default: '
-                   'config/half_cheetah_flat.yaml)')
+                   'config/half_cheetah_flat.yaml of the current directory, else of the '
+                   'repository)')
     p.add_argument('--plan', help='track this solution.npz instead of solving')
     p.add_argument('--no-solve', action='store_true', help='baseline only (no CI-SCvx)')
     p.add_argument('--solve-iterations', type=int, default=0,
@@ -320,7 +325,8 @@ def parse_args(argv=None):
     p.add_argument('--solve-time-limit', type=float, default=0.0, help='s, 0 = none')
     p.add_argument('--init', choices=('rollout', 'naive'), default='rollout',
                    help='start the solve from a baseline run of the sweep (default; '
-                   f'{WARM_START_RULE}) or from the naive guess of the paper (Sec. VI)')
+                   f'{WARM_START_RULE.replace("%", "%%")}) or from the naive guess of the '
+                   'paper (Sec. VI)')
     p.add_argument('--seeds', default='0,1,2', help='env.reset seeds; the first is the '
                    'headline run')
     p.add_argument('--sweep-noise', default=','.join(map(str, SWEEP_NOISE)),
@@ -335,7 +341,13 @@ def parse_args(argv=None):
                    help='one seed, 3 noise values, no ctrl sweep, 50 SCP iterations')
     p.add_argument('--no-figures', action='store_true')
     a = p.parse_args(argv)
-    a.task = a.task or default_task()
+    if not (a.plan or a.no_solve):            # the task file is read only to solve
+        try:
+            a.task = a.task or default_task()
+        except FileNotFoundError as exc:
+            p.error(str(exc))
+        if not os.path.isfile(a.task):
+            p.error(f'--task {a.task}: no such file')
     if a.quick:
         a.seeds, a.sweep_noise, a.sweep_ctrl = '0', '0.25,0.5,1.0', ''
         a.solve_iterations = min(a.solve_iterations or 50, 50)

@@ -2,6 +2,7 @@
 from .homotopy import (BISECT, HOLD, SHRINK, DeltaUpdate, HomotopyHistory, next_delta,
                        run_scripted, should_continue)
 from .loop import (Linearization, ScpProblem, ScpState, cancel, init, result, solve, step)
+from .recorder import RecordedLinearization, RecordingProblem
 from .result import IterationRecord, ScpResult
 from .status import ScpStatus
 
@@ -9,4 +10,5 @@ __all__ = [
     'ScpProblem', 'Linearization', 'ScpState', 'init', 'step', 'solve', 'cancel', 'result',
     'IterationRecord', 'ScpResult', 'ScpStatus', 'HomotopyHistory', 'DeltaUpdate',
     'next_delta', 'should_continue', 'run_scripted', 'BISECT', 'HOLD', 'SHRINK',
+    'RecordingProblem', 'RecordedLinearization',
 ]

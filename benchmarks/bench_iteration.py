@@ -1,13 +1,20 @@
-"""``python -m ciscvx_core bench``: where an SCP iteration's time goes, ours against CVXPY.
+"""Where an SCP iteration's time goes, ours against CVXPY (not part of the product).
 
-Runs K SCP iterations of our pipeline (JAX linearization, our canonicalizer, Clarabel) on a
-forward-walking task, records every iterate (zbar, delta, the linearization data), then builds and
-solves the *same* subproblems with the CVXPY baseline of ``benchmarks/cvxpy_baseline.py``
-(OpenSCvx v0.2.0 style, per node; a vectorized CVXPY formulation as well) in a memory-capped
-subprocess. Reports per-iteration medians of each phase, the baseline's compile time and peak
-memory, the conic sizes, the whole-solve speedup, the subproblem optima of both (they must agree)
-and the scaling with N. CVXPY is imported only by the benchmark module, never by the product.
+::
+
+    python -m benchmarks.bench_iteration --robot monopod [--iterations 20] [--nodes 15]
+        [--substeps 10] [--nodes-list 10,15,30,60] [--json out/bench/monopod.json]
+
+(from the repository root). Runs K SCP iterations of our pipeline (JAX linearization, our
+canonicalizer, Clarabel) on a forward-walking task, records every iterate (zbar, delta, the
+linearization data; :class:`ciscvx_core.scp.RecordingProblem`), then builds and solves the *same*
+subproblems with the CVXPY baseline of :mod:`benchmarks.cvxpy_baseline` (OpenSCvx v0.2.0 style,
+per node; a vectorized CVXPY formulation as well) in a memory-capped subprocess. Reports
+per-iteration medians of each phase, the baseline's compile time and peak memory, the conic sizes,
+the whole-solve speedup, the subproblem optima of both (they must agree) and the scaling with N.
+CVXPY is imported only by the baseline module, never by the product.
 """
+import argparse
 import json
 import os
 import platform
@@ -17,7 +24,9 @@ import time
 
 import numpy as np
 
-from .cli import register
+import ciscvx_core  # noqa: F401  (float64 and the XLA flag before jax is used)
+
+from . import cvxpy_baseline as cb
 
 ROBOTS = ('monopod', 'biped', 'half_cheetah')
 PHASES = ('linearize', 'canonicalize', 'solve', 'other')
@@ -28,26 +37,9 @@ def _median(xs):
     return float(statistics.median(xs)) if xs else float('nan')
 
 
-class _Recorder:
-    """An ``ScpProblem`` that forwards to the real one and keeps every linearization."""
-
-    def __init__(self, problem):
-        self.problem = problem
-        self.layout = problem.layout
-        self.log = []                        # (zbar, delta, Linearization)
-
-    def subproblem(self):
-        return self.problem.subproblem()
-
-    def linearize(self, zbar, delta):
-        lin = self.problem.linearize(zbar, delta)
-        self.log.append((np.array(zbar), float(delta), lin))
-        return lin
-
-
 def forward_task(model, distance=1.0, t_min=1.0, t_max=3.0):
     """Flat ground, start standing, goal: the root moved ``distance`` forward, rest free."""
-    from .transcription.task import make_task
+    from ciscvx_core.transcription.task import make_task
     goal = np.full(model.nq_mj, np.nan)
     goal[0] = model.default_qpos[0] + distance
     return make_task(model, terrain={'kind': 'flat'}, initial_qpos=model.default_qpos,
@@ -56,10 +48,9 @@ def forward_task(model, distance=1.0, t_min=1.0, t_max=3.0):
 
 def run_ours(robot, nodes, substeps, iterations, settings=None):
     """Our pipeline for ``iterations`` SCP iterations; returns (summary dict, spec, iterates)."""
-    from . import scp
-    from .config import SolverSettings
-    from .pipeline import build_problem, robot_model
-    cb = baseline_module()
+    from ciscvx_core import scp
+    from ciscvx_core.config import SolverSettings
+    from ciscvx_core.pipeline import build_problem, robot_model
     settings = (settings or SolverSettings()).replace(nodes=nodes, substeps=substeps,
                                                       max_iterations=max(iterations, 1))
     model = robot_model(robot, settings)
@@ -69,14 +60,13 @@ def run_ours(robot, nodes, substeps, iterations, settings=None):
     sub = problem.subproblem()
     setup_s = time.perf_counter() - t0
     compile_s = problem.warmup()
-    rec = _Recorder(problem)
+    rec = scp.RecordingProblem(problem)
     state = scp.init(rec, problem.initial_guess(), settings.scp())
-    zs = []
+    zs, a_nonzero = [], []                  # per iteration: the iterate, A's nonzero entries
     while not state.done and len(state.records) < iterations:
         state = scp.step(rec, state)
         zs.append(np.array(state.z))
-        A_nonzero = np.abs(sub.A.data) > 0
-        rec.log[-1] = rec.log[-1] + (A_nonzero,)
+        a_nonzero.append(np.abs(sub.A.data) > 0)
     records = state.records
     ok = [r for r in records if r.subproblem_status in ('solved', 'almost_solved')]
     per = {p: [r.phase_ms[p] for r in ok] for p in PHASES}
@@ -86,12 +76,12 @@ def run_ours(robot, nodes, substeps, iterations, settings=None):
                                      tol_gap_abs=settings.clarabel_tol,
                                      tol_gap_rel=settings.clarabel_tol,
                                      max_iter=settings.clarabel_max_iter))
-    iterates = [cb.plain_iterate(spec, zbar, lin.data, lin.objective)
-                for zbar, _, lin, _ in rec.log[:len(ok)]]
-    lin_ms = [lin.timings.get('linearize_ms', np.nan) for _, _, lin, _ in rec.log[:len(ok)]]
+    log = rec.log[:len(ok)]
+    iterates = [cb.plain_iterate(spec, zbar, lin.data, lin.objective) for zbar, _, lin in log]
+    lin_ms = [lin.timings.get('linearize_ms', np.nan) for _, _, lin in log]
     # entries of our A that were exactly zero in every compared iterate (structural zeros)
     ever = np.zeros(sub.nnz, bool)
-    for *_, nzmask in rec.log[:len(ok)]:
+    for nzmask in a_nonzero[:len(ok)]:
         ever |= nzmask
     n_x, m, nnz = sub.size
     out = dict(
@@ -105,7 +95,7 @@ def run_ours(robot, nodes, substeps, iterations, settings=None):
         objective=[r.objective for r in ok], zhat=[problem.layout.to_scaled(z) for z in zs],
         J_ep=[r.J_ep for r in ok], delta=[r.delta for r in ok],
         sub_status=[r.subproblem_status for r in ok],
-        nnz_breakdown=nnz_breakdown(problem, [lin for _, _, lin, _ in rec.log[:len(ok)]]))
+        nnz_breakdown=nnz_breakdown(problem, [r.linearization for r in log]))
     return out, spec, iterates
 
 
@@ -176,21 +166,7 @@ def baseline_summary(base, ours):
                 iteration_ms=total, clarabel_iterations=_median([b['iterations'] for b in its]))
 
 
-def baseline_module():
-    """``benchmarks.cvxpy_baseline`` of the repository checkout (not part of the package)."""
-    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    if repo not in sys.path and os.path.isdir(os.path.join(repo, 'benchmarks')):
-        sys.path.insert(0, repo)
-    try:
-        from benchmarks import cvxpy_baseline
-    except ImportError as exc:
-        raise RuntimeError('bench needs the repository checkout (benchmarks/cvxpy_baseline.py) '
-                           f'and cvxpy: {exc}') from exc
-    return cvxpy_baseline
-
-
 def run_baselines(spec, iterates, formulations, mem_limit_gb, time_limit_s, log=print):
-    cb = baseline_module()
     runs = {}
     for f in formulations:
         log(f'  baseline {f}: building + compiling in a subprocess (cap {mem_limit_gb:g} GB, '
@@ -394,9 +370,9 @@ def _jsonable(x):
     return x
 
 
-# ---- CLI
+# ---- command line
 
-def _add_arguments(p):
+def add_arguments(p):
     p.add_argument('--robot', required=True, choices=ROBOTS)
     p.add_argument('--iterations', type=int, default=20, help='SCP iterations K (default 20)')
     p.add_argument('--nodes', type=int, default=15, help='grid nodes N (default 15)')
@@ -417,7 +393,7 @@ def _add_arguments(p):
     p.add_argument('--json', default=None, help='write the result to this file')
 
 
-def _run(args):
+def run(args):
     if args.iterations < 1:
         print('bench: --iterations must be >= 1', file=sys.stderr)
         return 2
@@ -448,5 +424,13 @@ def _run(args):
     return 0
 
 
-register('bench', 'benchmark our SCP iteration against a CVXPY (OpenSCvx-style) baseline',
-         _add_arguments, _run)
+def main(argv=None):
+    p = argparse.ArgumentParser(prog='python -m benchmarks.bench_iteration',
+                                description='benchmark our SCP iteration against a CVXPY '
+                                '(OpenSCvx-style) baseline')
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == '__main__':
+    sys.exit(main())
