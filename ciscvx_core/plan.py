@@ -9,7 +9,9 @@ Shapes: ``M`` points of the fine time grid (every RK substep; a node with an imp
 pre- then post-impact), ``N`` nodes, ``nq``/``nv`` MuJoCo qpos/qvel sizes (1-dof joints, so
 ``nq == nv == len(joint_names)``), ``nu`` actuators, ``nc`` contacts, ``L`` links.
 Fields marked *derived* are computed by our dynamics during the solve; a plan read back from a
-``Plan`` message (which does not carry them) has them as ``None``.
+``Plan`` message (which does not carry them) has them as ``None``, and so has every array the
+message leaves empty (a hand-made message may carry only the joint trajectory). ``effort`` is the
+other way round: the message carries it, ``solution.npz`` does not.
 """
 from dataclasses import dataclass, replace
 from typing import Optional
@@ -29,7 +31,9 @@ class Plan:
         joint_names (nq,): MJCF joints in qpos order; actuator_names (nu,); contact_names (nc,).
         t_nodes (N,): node times, s. t (M,): fine grid times, s, non-decreasing.
         qpos (M, nq), qvel (M, nv): MuJoCo coordinates.
-        ctrl (M, nu): MuJoCo actuator controls; tau (M, nu): joint torques, N m (ctrl · gear).
+        ctrl (M, nu): MuJoCo actuator controls; tau (M, nu): joint torques, N m (ctrl · gear);
+            from a message, ``tau`` is None (the message has no gear) and ``ctrl`` is None when
+            the message has none (the replay then takes ``effort`` through the MJCF's gear).
         contact_force (M, nc, 2): (tangential, normal) in the contact frame, N.
         contact_impulse (N, nc, 2): (tangential, normal) impulses at the nodes, N s.
         sd (M, nc): signed distance of each contact to the terrain, m.
@@ -39,6 +43,9 @@ class Plan:
         qacc (M, nv), contact_point (M, nc, 2), contact_vt (M, nc), gamma (M, nc),
         friction_margin (M, nc), link_segments (M, L, 2, 2), com (M, 2): derived.
         link_names (L,), contact_body (nc,), contact_local (nc, 3): derived (from the model).
+        effort (M, nq): joint efforts in joint order, N m or N: each actuated joint its
+            actuator's torque, 0 on unactuated joints (the ``JointTrajectory`` efforts of the
+            message); None for a plan read from ``solution.npz``.
     """
 
     robot: str
@@ -69,6 +76,14 @@ class Plan:
     link_names: Optional[tuple] = None
     contact_body: Optional[tuple] = None
     contact_local: Optional[np.ndarray] = None
+    effort: Optional[np.ndarray] = None
+
+    #: Arrays on the fine grid (first axis M) and at the nodes (first axis N; N − 1 for
+    #: ``contact_mode``): what :meth:`check` compares.
+    FINE_FIELDS = ('qpos', 'qvel', 'ctrl', 'tau', 'contact_force', 'sd', 'xmax', 'qacc',
+                   'contact_point', 'contact_vt', 'gamma', 'friction_margin', 'link_segments',
+                   'com', 'effort')
+    NODE_FIELDS = ('contact_impulse', 'impact')
 
     @property
     def duration(self):
@@ -78,12 +93,37 @@ class Plan:
     def replace(self, **changes):
         return replace(self, **changes)
 
+    def check(self):
+        """``self`` when the first axes agree (M for the fine-grid arrays, N for the node arrays,
+        N − 1 for ``contact_mode``) and ``t`` does not decrease; else ValueError naming the
+        field. Fields that are None are skipped."""
+        if self.t is None or np.ndim(self.t) != 1 or len(self.t) == 0:
+            raise ValueError('plan lacks the fine time grid t')
+        if np.any(np.diff(self.t) < 0):
+            raise ValueError('plan times t decrease')
+        M = len(self.t)
+        for name in self.FINE_FIELDS:
+            value = getattr(self, name)
+            if value is not None and np.shape(value)[:1] != (M,):
+                raise ValueError(f'{name} has {np.shape(value)[:1]} rows but t has {M}')
+        if self.t_nodes is None:
+            if any(getattr(self, n) is not None for n in self.NODE_FIELDS + ('contact_mode',)):
+                raise ValueError('plan has node arrays but no t_nodes')
+            return self
+        N = len(self.t_nodes)
+        for name, rows in [(n, N) for n in self.NODE_FIELDS] + [('contact_mode', N - 1)]:
+            value = getattr(self, name)
+            if value is not None and np.shape(value)[:1] != (rows,):
+                raise ValueError(f'{name} has {np.shape(value)[:1]} rows, expected {rows}')
+        return self
+
     def at(self, times):
         """``(qpos, qvel, ctrl, tau)`` at ``times`` (scalar or (T,)), relative to ``t[0]``.
 
         Linear inside each segment of the fine grid and never across a repeated time: at an
         impact (pre-, then post-impact sample) the post-impact value holds from that time on
-        (right-continuous). Before the start and past the end the end values hold.
+        (right-continuous). Before the start and past the end the end values hold. A field that
+        is None (``ctrl``/``tau`` of a plan read from a message) comes back as None.
         """
         t = np.asarray(times, dtype=float) + self.t[0]
         tt = self.t
@@ -92,5 +132,5 @@ class Plan:
         h = tt[j1] - tt[j]
         a = np.where(h > 0, np.clip((t - tt[j]) / np.where(h > 0, h, 1.0), 0.0, 1.0), 0.0)
         a = a[..., None]
-        return tuple((1.0 - a) * x[j] + a * x[j1] for x in (self.qpos, self.qvel, self.ctrl,
-                                                             self.tau))
+        return tuple(None if x is None else (1.0 - a) * x[j] + a * x[j1]
+                     for x in (self.qpos, self.qvel, self.ctrl, self.tau))

@@ -1,15 +1,18 @@
-"""Dense trajectories of a solution and their continuous-time verification.
+"""Dense trajectories of a solution, the plan built from them, and their continuous-time
+verification.
 
 :func:`fine_trajectory` re-integrates every interval from its post-impact node state with the
 plan's own first-order-hold controls and dilation, returning every substep state; a node with an
-impact appears twice (pre-, then post-impact). :func:`verify` does the same on a much finer grid
-and reports the largest violations between nodes (the figures of ``summary.json``).
+impact appears twice (pre-, then post-impact). :func:`plan_from_solution` makes the solve's one
+:class:`~ciscvx_core.plan.Plan` of it. :func:`verify` re-integrates on a much finer grid and
+reports the largest violations between nodes (the figures of ``summary.json``).
 """
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from .. import dynamics as dyn
+from ..plan import Plan
 from .augmented import CC_GAMMA, CC_PHI, N_CC
 
 
@@ -39,7 +42,11 @@ def contact_modes(problem, sol, dense_u=None, threshold=1e-3):
 
 
 def fine_trajectory(problem, sol):
-    """The plan on the fine grid (every RK substep). Returns a dict of arrays (see io.npz)."""
+    """The solution on the fine grid (every RK substep), as ``{name: array}`` with the
+    :class:`~ciscvx_core.plan.Plan` field names of the fine-grid arrays (``t``, ``t_nodes``,
+    ``qpos``, ..., ``com``) plus ``xt (M, nx̃)``, the augmented states. ``sol``: the node blocks
+    of ``layout.unpack`` (``Xm, Xp (N, nx̃)``, ``U (N, nũ)``, ``S (N−1,)``, ``Phi (N, nc, 2)``,
+    ...). :func:`plan_from_solution` is what a solve uses."""
     model, N = problem.model, problem.N
     substeps = int(problem.settings.substeps)
     xs, us = _dense(problem, sol)
@@ -75,6 +82,39 @@ def fine_trajectory(problem, sol):
                 gamma=Uf[:, na + 2 * nc:], contact_impulse=sol['Phi'], sd=sd, xmax=q, xt=X,
                 contact_point=cp, contact_vt=vt, com=com, link_segments=seg,
                 friction_margin=model.mu * force[:, :, 1] - np.abs(force[:, :, 0]))
+
+
+def joint_efforts(model, tau):
+    """(M, n_joints) joint efforts in MuJoCo joint order from actuator torques ``tau (M, nu)``:
+    each actuated joint gets its actuator's torque (N m), unactuated joints 0."""
+    tau = np.asarray(tau, dtype=float).reshape(len(tau), -1)
+    names = list(model.joint_names)
+    effort = np.zeros((tau.shape[0], len(names)))
+    for a, hinge in enumerate(np.asarray(model.actuator_joint, dtype=int)):
+        effort[:, names.index(model.joint_names_hinge[hinge])] += tau[:, a]
+    return effort
+
+
+def plan_from_solution(problem, sol):
+    """The :class:`~ciscvx_core.plan.Plan` of the node blocks ``sol`` (``layout.unpack`` of an
+    iterate): :func:`fine_trajectory` (M points), :func:`contact_modes` (N−1, nc),
+    :func:`impact_nodes` (N, nc), the model's names and contact bodies, the task's terrain and
+    the joint efforts (M, nq) of the torques. Every field is filled."""
+    model = problem.model
+    tr = fine_trajectory(problem, sol)
+    return Plan(
+        robot=model.name, mjcf_path=model.mjcf_path, terrain=problem.task.terrain,
+        joint_names=tuple(model.joint_names), actuator_names=tuple(model.actuator_names),
+        contact_names=tuple(model.contact_names), t_nodes=tr['t_nodes'], t=tr['t'],
+        qpos=tr['qpos'], qvel=tr['qvel'], ctrl=tr['ctrl'], tau=tr['tau'],
+        contact_force=tr['contact_force'], contact_impulse=tr['contact_impulse'], sd=tr['sd'],
+        xmax=tr['xmax'], contact_mode=contact_modes(problem, sol),
+        impact=impact_nodes(problem, sol), qacc=tr['qacc'], contact_point=tr['contact_point'],
+        contact_vt=tr['contact_vt'], gamma=tr['gamma'], friction_margin=tr['friction_margin'],
+        link_segments=tr['link_segments'], com=tr['com'], link_names=tuple(model.link_names),
+        contact_body=tuple(model.link_names[i] for i in model.contact_link),
+        contact_local=np.asarray(model.contact_local, dtype=float),
+        effort=joint_efforts(model, tr['tau']))
 
 
 @dataclass(frozen=True)
