@@ -1,8 +1,10 @@
 """One solve, end to end: robot → transcription → SCP (canonicalizer + Clarabel) → verification.
 
 :func:`solve` is the top-level composition every entry point uses (the CLI's ``solve``, the ROS
-planner, the benchmarks). A failed solve is a value: its status says what happened, and the best
-iterate, its trajectory and its verification report are still returned.
+planner, the benchmarks): ``Task`` + ``SolverSettings`` in, a :class:`SolveResult` out, whose
+``plan`` (a :class:`~ciscvx_core.plan.Plan`, built once here) every consumer reads. A failed solve
+is a value: its ``status`` (an :class:`~ciscvx_core.outcome.Outcome`) says what happened, and the
+plan of the best iterate and its verification report are still returned.
 """
 import dataclasses
 import threading
@@ -13,13 +15,12 @@ import numpy as np
 
 from . import scp
 from .config import SolverSettings
+from .outcome import Outcome
+from .plan import Plan
 from .robots import load_robot
 from .transcription.modes import mode_fix
 from .transcription.problem import CitoProblem
-from .transcription.trajectory import (Verification, contact_modes, fine_trajectory,
-                                       impact_nodes, verify)
-
-VERIFICATION_FAILED = 'verification_failed'
+from .transcription.trajectory import Verification, plan_from_solution, verify
 
 _MODELS = {}
 _MODELS_LOCK = threading.Lock()
@@ -39,16 +40,18 @@ def robot_model(name, settings=None):
 
 @dataclass(frozen=True, eq=False)
 class SolveResult:
-    """Outcome of :func:`solve`.
+    """What :func:`solve` returns.
 
-    ``status``: an ``ScpStatus`` value (``converged``, ``max_iterations``, ``subproblem_failed``,
-    ``time_limit``, ``canceled``, ``numerical_error``) or ``verification_failed`` (converged at the
-    nodes but not between them). ``valid`` is true only for ``converged``.
-    ``trajectory``: the plan on the fine grid (see ``transcription.trajectory``);
-    ``solution``: the node variables (blocks ``Xm, Xp, U, S, Phi, Gam``).
+    ``status``: an :class:`Outcome` of kind ``solve``: one of ``scp.solve``'s (``converged``,
+    ``max_iterations``, ``subproblem_failed``, ``time_limit``, ``canceled``,
+    ``numerical_error``) or ``verification_failed`` (converged at the nodes but not between
+    them); its string value is ``summary.json``'s ``status``. ``valid`` is true only for
+    ``converged``. ``plan``: the :class:`Plan` of the returned iterate (fine grid, contact
+    modes, impacts, robot and terrain). ``history``: the ``IterationRecord`` of every
+    iteration (Algorithm 1's, then the refinement's).
     """
 
-    status: str
+    status: Outcome
     message: str
     iterations: int
     solve_time_s: float
@@ -61,10 +64,7 @@ class SolveResult:
     torque_cost: float          # ∫ Σ τ² dt, N² m² s
     final_time_s: float
     verification: Verification
-    trajectory: dict
-    solution: dict
-    contact_modes: np.ndarray   # (N−1, nc) 0 none, 1 stick, 2 slip
-    impacts: np.ndarray         # (N, nc) bool
+    plan: Plan
     history: list
     model: object
     task: object
@@ -73,7 +73,17 @@ class SolveResult:
 
     @property
     def valid(self):
-        return self.status == scp.ScpStatus.CONVERGED.value
+        return self.status.valid
+
+    @property
+    def contact_modes(self):
+        """(N−1, nc) 0 none, 1 stick, 2 slip (``plan.contact_mode``)."""
+        return self.plan.contact_mode
+
+    @property
+    def impacts(self):
+        """(N, nc) bool (``plan.impact``)."""
+        return self.plan.impact
 
 
 def build_problem(task, settings, model=None, stance=False):
@@ -115,18 +125,19 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
     compile_s = time.perf_counter() - t0               # kernels of the guess and linearization
     res = scp.solve(problem, z0, settings.scp(), callback=callback, should_stop=should_stop)
     refinement = None
-    if settings.refine_modes and res.status == scp.ScpStatus.CONVERGED:
+    if settings.refine_modes and res.status is Outcome.CONVERGED:
         res, refinement, refine_compile_s = _refine(problem, res, callback, should_stop)
         compile_s += refine_compile_s
     sol = problem.layout.unpack(res.z)
     t0 = time.perf_counter()
-    trajectory = fine_trajectory(problem, sol)
+    plan = plan_from_solution(problem, sol)
     verification = verify(problem, sol)
     phase_ms = dict(res.phase_ms)
     phase_ms['verify'] = 1e3 * (time.perf_counter() - t0)
-    status, message = str(res.status.value), res.message
-    if status == scp.ScpStatus.CONVERGED.value and not verification.passed:
-        status, message = VERIFICATION_FAILED, 'converged at the nodes, but ' + verification.report
+    status, message = Outcome(res.status), res.message
+    if status is Outcome.CONVERGED and not verification.passed:
+        status = Outcome.VERIFICATION_FAILED
+        message = 'converged at the nodes, but ' + verification.report
     if refinement is not None and not refinement.used:
         message += f' (mode-fixed refinement not used: {refinement.message})'
     aug = problem.aug
@@ -136,10 +147,9 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
         status=status, message=message, iterations=res.iterations,
         solve_time_s=res.solve_time_s, compile_time_s=compile_s, phase_ms=phase_ms,
         delta=res.delta, J_px=res.J_px, J_ep=res.J_ep, cost=res.cost, torque_cost=torque_cost,
-        final_time_s=float(np.sum(sol['S'])), verification=verification,
-        trajectory=trajectory, solution=sol, contact_modes=contact_modes(problem, sol),
-        impacts=impact_nodes(problem, sol), history=list(res.history), model=problem.model,
-        task=task, settings=settings, refinement=refinement)
+        final_time_s=float(np.sum(sol['S'])), verification=verification, plan=plan,
+        history=list(res.history), model=problem.model, task=task, settings=settings,
+        refinement=refinement)
 
 
 def _refine(problem, res, callback=None, should_stop=None):
@@ -206,7 +216,7 @@ def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):
         if settings.refine_modes:      # the refinement's kernel (with the stance rows)
             build_problem(task, settings, model, stance=True).linearize(z0, settings.delta0)
         sol = problem.layout.unpack(z0)
-        fine_trajectory(problem, sol)
+        plan_from_solution(problem, sol)
         verify(problem, sol)
         spent[kind] = time.perf_counter() - t0
     return spent

@@ -216,7 +216,7 @@ def client_loop(k, args, deadline, tally, stop, budget):
     validation = {ErrorCode.UNKNOWN_ROBOT, ErrorCode.UNKNOWN_TERRAIN, ErrorCode.INVALID_STATE,
                   ErrorCode.GOAL_OUTSIDE_LIMITS, ErrorCode.INVALID_HORIZON,
                   ErrorCode.INVALID_SOLVER_OVERRIDE}
-    outcomes = {code for _, code in convert.SOLVE_OUTCOMES.values()} | {
+    outcomes = {code for o, (_, code) in convert.OUTCOME_CODES.items() if o.kind == 'solve'} | {
         ErrorCode.BUSY, ErrorCode.PREEMPTED}
     if not client.wait_for_server(timeout_sec=60.0):
         tally.add('connect', False, why=f'client {k}: no action server')

@@ -166,20 +166,21 @@ def test_a_verification_failure_keeps_the_refinement_note(monkeypatch):
     """Algorithm 1 converged, the refinement did not, the plan fails verification: the message
     says both (the verification report replaced the note before)."""
     from ciscvx_core import pipeline, scp
+    from ciscvx_core.outcome import Outcome
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12)
     model, task = _monopod_task(settings)
     stages = []
 
     def fake_solve(problem, z0, ps, callback=None, should_stop=None):
         stages.append(ps.fixed_delta)
-        status = scp.ScpStatus.MAX_ITERATIONS if ps.fixed_delta else scp.ScpStatus.CONVERGED
+        status = Outcome.MAX_ITERATIONS if ps.fixed_delta else Outcome.CONVERGED
         return scp.ScpResult(status=status, message=f'fake {status.value}', iterations=1,
                              z=np.array(z0), history=[], delta=1e-3, J_px=0.0, J_ep=0.0,
                              cost=0.0, solve_time_s=0.0, phase_ms={}, best_iteration=0)
     monkeypatch.setattr(pipeline.scp, 'solve', fake_solve)
     out = pipeline.solve(task, settings, model=model)      # the naive guess: not physical
     assert stages == [False, True]
-    assert out.status == pipeline.VERIFICATION_FAILED and not out.valid
+    assert out.status is Outcome.VERIFICATION_FAILED and not out.valid
     assert not out.verification.passed
     assert out.message.startswith('converged at the nodes, but ')
     assert out.message.endswith('(mode-fixed refinement not used: fake max_iterations)')

@@ -17,6 +17,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
 
+from ciscvx_core.outcome import Outcome
 from ciscvx_ros import convert, qos
 
 SOLVER = dict(nodes=5, substeps=4, verify_substeps=10, max_iterations=5)
@@ -118,9 +119,9 @@ def check_plan_consistent(plan, nodes=SOLVER['nodes']):
     """Invariants that hold for every published plan, converged or not."""
     assert plan.valid == (plan.status == Plan.STATUS_CONVERGED)
     assert plan.valid == (plan.error_code.value == ErrorCode.NONE)
-    assert plan.status_text == convert.PLAN_STATUS_TEXT[plan.status] or \
-        plan.status_text in convert.SOLVE_OUTCOMES
-    assert convert.outcome(plan.status_text)[0] == plan.status
+    assert plan.status_text == convert.PLAN_STATUS_TEXT[plan.status]
+    assert Outcome(plan.status_text).kind == 'solve'
+    assert convert.codes(plan.status_text)[0] == plan.status
     traj = plan.joint_trajectory
     assert list(traj.joint_names) == ['rootx', 'rootz', 'rooty', 'knee']
     M = len(traj.points)

@@ -1,4 +1,4 @@
-"""The Plotly figures of a solution (ciscvx_core.plots) on a small synthetic solution."""
+"""The Plotly figures of a plan (ciscvx_core.plots) on a small synthetic plan."""
 import json
 import os
 import re
@@ -9,6 +9,9 @@ import numpy as np
 import pytest
 
 from ciscvx_core import plots
+from ciscvx_core.dynamics.terrain import Terrain
+from ciscvx_core.io.outputs import write_npz
+from ciscvx_core.plan import Plan
 from ciscvx_core.plots import _data
 
 N, NC, LINKS, NU, SUB = 5, 2, 3, 2, 9
@@ -27,7 +30,9 @@ def _segments(xmax):
     return np.stack([centre - axis, centre + axis], axis=2)
 
 
-def make_solution(seed=0):
+def make_arrays(seed=0):
+    """The arrays of a ``solution.npz`` as the solve of before this Plan wrote them (README keys),
+    with the fine-grid indices of the pre- and post-impact sample of each node."""
     rng = np.random.default_rng(seed)
     t_nodes = np.linspace(0.0, 0.4, N)
     t, pre, post = [], [], []
@@ -69,6 +74,29 @@ def make_solution(seed=0):
     return sol, np.asarray(pre), np.asarray(post)
 
 
+NAMES = ('joint_names', 'actuator_names', 'contact_body', 'link_names', 'contact_names')
+
+
+def plan_of(arrays):
+    """The :class:`Plan` holding ``arrays`` (names as tuples, the terrain JSON parsed)."""
+    fields = {f: None for f in Plan.__dataclass_fields__}
+    for key, value in arrays.items():
+        if key in NAMES:
+            fields[key] = tuple(str(v) for v in value)
+        elif key in ('robot', 'mjcf_path'):
+            fields[key] = str(value)
+        elif key == 'terrain':
+            fields[key] = Terrain(**json.loads(str(value)))
+        else:
+            fields[key] = value
+    return Plan(**fields)
+
+
+def make_solution(seed=0):
+    sol, pre, post = make_arrays(seed)
+    return plan_of(sol), pre, post
+
+
 HISTORY = [dict(iteration=i, delta=10.0 ** -i, J_px=j, J_ep=e, cost=c)
            for i, (j, e, c) in enumerate([(1.0, 0.5, 3.0), (1e-3, 0.0, -1.0), (0.0, 1e-6, -2.5),
                                           (1e-9, 1e-9, -2.6)], start=1)]
@@ -86,10 +114,10 @@ def _shapes(fig, name=None):
 
 def test_node_indices_pick_post_impact_sample(data):
     sol, pre, post, _ = data
-    assert len(sol['t']) == 4 * (SUB - 1) + N + len(IMPACT_NODES)
-    np.testing.assert_array_equal(_data.node_fine_indices(sol['t'], sol['t_nodes']), post)
+    assert len(sol.t) == 4 * (SUB - 1) + N + len(IMPACT_NODES)
+    np.testing.assert_array_equal(_data.node_fine_indices(sol.t, sol.t_nodes), post)
     np.testing.assert_array_equal(
-        _data.node_fine_indices(sol['t'], sol['t_nodes'], post_impact=False), pre)
+        _data.node_fine_indices(sol.t, sol.t_nodes, post_impact=False), pre)
     assert np.all(post[list(IMPACT_NODES)] == pre[list(IMPACT_NODES)] + 1)
     # off-grid node times fall back to the nearest sample
     np.testing.assert_array_equal(_data.node_fine_indices([0.0, 1.0, 2.0], [0.9, 2.4]), [1, 2])
@@ -113,27 +141,27 @@ def test_gait_figure(data):
     assert len(fig.data) == 1 + 1 + N + 1 + NC + 1 + 1, names
     assert names[0].startswith('terrain (sinusoid)')
     for k, tr in enumerate(nodes):      # each node pose is the post-impact sample
-        seg = sol['link_segments'][post[k]]
+        seg = sol.link_segments[post[k]]
         xs = np.array([v for v in tr.x if v is not None])
         zs = np.array([v for v in tr.y if v is not None])
         np.testing.assert_allclose(xs, seg[:, :, 0].ravel())
         np.testing.assert_allclose(zs, seg[:, :, 1].ravel())
         if k in IMPACT_NODES:
-            assert not np.allclose(xs, sol['link_segments'][pre[k]][:, :, 0].ravel())
+            assert not np.allclose(xs, sol.link_segments[pre[k]][:, :, 0].ravel())
     ghost = fig.data[names.index('intermediate poses')]
     assert ghost.opacity < min(tr.opacity for tr in nodes)
     assert sum(v is None for v in ghost.x) == 2 * (N - 1) * LINKS   # 2 poses per interval
     root = fig.data[names.index('root link COM')]
-    np.testing.assert_allclose(root.x, sol['xmax'][:, 0])
-    np.testing.assert_allclose(root.y, sol['xmax'][:, 1])
+    np.testing.assert_allclose(root.x, sol.xmax[:, 0])
+    np.testing.assert_allclose(root.y, sol.xmax[:, 1])
     assert root.line.color == plots.figures.ROOT_COM_COLOR
     contacts = [tr for tr in fig.data if tr.name.startswith('contact ')]
     assert len(contacts) == NC
     for c, tr in enumerate(contacts):
         assert tr.line.color == plots.figures.CONTACT_COLOR
-        np.testing.assert_allclose(tr.y, sol['contact_point'][:, c, 1])
+        np.testing.assert_allclose(tr.y, sol.contact_point[:, c, 1])
     imp = fig.data[names.index('impacts')]
-    assert len(imp.x) == int(sol['impact'].sum())
+    assert len(imp.x) == int(sol.impact.sum())
     # terrain follows z = A sin(2 pi x / wavelength) on its upper edge
     terr = fig.data[0]
     xt, zt = np.asarray(terr.x[:400]), np.asarray(terr.y[:400])
@@ -153,7 +181,7 @@ def test_contact_figures_traces_and_shading(data, name, per_contact):
     assert len(slip) == int((MODES == 2).sum()) and len(stick) == int((MODES == 1).sum())
     assert slip[0].fillcolor != stick[0].fillcolor
     assert sum(bool(s.showlegend) for s in shapes) == 2
-    t_nodes = sol['t_nodes']
+    t_nodes = sol.t_nodes
     spans = sorted((s.xref, s.x0, s.x1) for s in shapes)
     expected = sorted((fig.data[per_contact * c].xaxis, t_nodes[k], t_nodes[k + 1])
                       for k, c in zip(*np.nonzero(MODES)))
@@ -174,12 +202,12 @@ def test_contact_forces_values(data):
                             'normal impulse Φ<sub>n</sub>', 'tangential impulse Φ<sub>t</sub>'}
     for c in range(NC):
         np.testing.assert_allclose(by_name['normal force φ<sub>n</sub>'][c].y,
-                                   sol['contact_force'][:, c, 1])
+                                   sol.contact_force[:, c, 1])
         np.testing.assert_allclose(by_name['tangential force φ<sub>t</sub>'][c].y,
-                                   sol['contact_force'][:, c, 0])
+                                   sol.contact_force[:, c, 0])
         stem = by_name['normal impulse Φ<sub>n</sub>'][c]
-        np.testing.assert_allclose(stem.y[1::3], sol['contact_impulse'][:, c, 1])
-        np.testing.assert_allclose(stem.x[1::3], sol['t_nodes'])
+        np.testing.assert_allclose(stem.y[1::3], sol.contact_impulse[:, c, 1])
+        np.testing.assert_allclose(stem.x[1::3], sol.t_nodes)
         assert stem.yaxis != by_name['normal force φ<sub>n</sub>'][c].yaxis   # right axis
 
 
@@ -203,15 +231,15 @@ def test_joint_torques_figure(data):
     sol, _, _, figs = data
     fig = figs['joint_torques']
     assert [tr.name for tr in fig.data] == ['hip', 'knee']
-    np.testing.assert_allclose(fig.data[1].y, sol['tau'][:, 1])
+    np.testing.assert_allclose(fig.data[1].y, sol.tau[:, 1])
     lines = _shapes(fig, 'node')
     assert len(lines) == N
-    np.testing.assert_allclose([s.x0 for s in lines], sol['t_nodes'])
+    np.testing.assert_allclose([s.x0 for s in lines], sol.t_nodes)
 
 
 def test_write_figures_standalone_html(tmp_path, data):
     sol = data[0]
-    np.savez(tmp_path / 'solution.npz', **sol)
+    write_npz(sol, tmp_path / 'solution.npz')
     loaded = plots.load_solution(tmp_path / 'solution.npz')
     paths = plots.write_figures(tmp_path / 'figs', loaded, HISTORY)
     assert [os.path.basename(p) for p in paths] == [n + '.html' for n in plots.FIGURE_NAMES]
@@ -226,13 +254,16 @@ def test_write_figures_standalone_html(tmp_path, data):
     assert 'root link COM' in gait and 'node 4 (t = 0.400 s)' in gait
 
 
-def test_inconsistent_solution_rejected(data):
-    sol = dict(data[0])
-    sol['contact_mode'] = MODES[:2]
+def test_inconsistent_plan_rejected(data):
+    sol = data[0]
     with pytest.raises(ValueError, match='contact_mode'):
-        plots.build_figures(sol, HISTORY)
+        plots.build_figures(sol.replace(contact_mode=MODES[:2]), HISTORY)
     with pytest.raises(ValueError, match='t_nodes'):
-        plots.build_figures({k: v for k, v in data[0].items() if k != 't_nodes'}, HISTORY)
+        plots.build_figures(sol.replace(t_nodes=None), HISTORY)
+    with pytest.raises(ValueError, match='xmax'):
+        plots.build_figures(sol.replace(xmax=None), HISTORY)
+    with pytest.raises(TypeError, match='Plan'):
+        plots.build_figures(make_arrays()[0], HISTORY)
 
 
 def test_import_is_lazy():
@@ -246,7 +277,7 @@ def test_import_is_lazy():
 
 def test_cli_writes_figures(tmp_path, data, capsys):
     from ciscvx_core.plots.__main__ import main
-    np.savez(tmp_path / 'solution.npz', **data[0])
+    write_npz(data[0], tmp_path / 'solution.npz')
     (tmp_path / 'history.json').write_text(json.dumps({'history': HISTORY}))
     assert main([str(tmp_path / 'solution.npz'), str(tmp_path / 'out'),
                  '--history', str(tmp_path / 'history.json'), '--intermediate', '0']) == 0

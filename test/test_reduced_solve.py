@@ -75,11 +75,11 @@ def test_reduced_monopod_finds_a_contact_sequence(reduced):
     assert (modes == 0).any(), f'no flight phase: {modes}'
     assert (modes > 0).any(), f'no sustained contact: {modes}'
     assert result.impacts[1:].any(), 'no impact after the start'
-    traj = result.trajectory
+    plan = result.plan
     # flight intervals carry no load; some contact interval carries the body (stance)
-    t, force = traj['t'], traj['contact_force'][:, 0, 1]
+    t, force = plan.t, plan.contact_force[:, 0, 1]
     weight = float(np.sum(model.link_mass)) * 9.81
-    edges = traj['t_nodes']
+    edges = plan.t_nodes
     stance = []
     for k, mode in enumerate(modes):
         inside = (t > edges[k] + 1e-9) & (t < edges[k + 1] - 1e-9)
@@ -92,9 +92,9 @@ def test_reduced_monopod_finds_a_contact_sequence(reduced):
 
 def test_reduced_monopod_reaches_the_goal_with_its_own_dynamics(reduced):
     task, settings, model, result = reduced
-    traj = result.trajectory
-    assert traj['qpos'][0] == pytest.approx(model.default_qpos, abs=1e-9)
-    assert traj['qpos'][-1, 0] == pytest.approx(0.2, abs=settings.tol_goal)
+    plan = result.plan
+    assert plan.qpos[0] == pytest.approx(model.default_qpos, abs=1e-9)
+    assert plan.qpos[-1, 0] == pytest.approx(0.2, abs=settings.tol_goal)
     assert task.t_min - 1e-9 <= result.final_time_s <= task.t_max + 1e-9
     # the stance foot never sinks more than the tolerance between nodes
-    assert traj['sd'].min() >= -settings.tol_penetration
+    assert plan.sd.min() >= -settings.tol_penetration

@@ -38,6 +38,7 @@ from hypothesis import strategies as st
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 
+from ciscvx_core.outcome import Outcome
 from ciscvx_ros import convert, qos
 from test_planner_node import LONG, SOLVER, Client, goal_msg, subscribe
 from test_tracker_node import Rig, standing_plan
@@ -526,20 +527,22 @@ def structural_tasks(draw):
 def expect_task_error(d):
     from ciscvx_core.io.tasks import task_from_dict
     from ciscvx_core.pipeline import robot_model
-    from ciscvx_core.transcription.task import TASK_ERROR_CODES, TaskError
+    from ciscvx_core.transcription.task import TaskError
     with pytest.raises(TaskError) as info:
         task_from_dict(d, robot_model)
     err = info.value
-    assert err.code in TASK_ERROR_CODES, err.code
-    assert convert.task_error_code(err.code) in VALIDATION_CODES | {ErrorCode.UNKNOWN}
+    assert isinstance(err.code, Outcome) and err.code.kind == 'task', err.code
+    assert convert.codes(err.code)[1] in VALIDATION_CODES
     check_readable(err.message)
     return err
 
 
 def test_malformed_task_mappings_raise_task_errors_and_planner_agrees(ros, clients):
     """``task_from_dict`` answers every malformed mapping with a TaskError (no other
-    exception); those that can be written as a GoalState get the same ErrorCode from the
-    planner; nothing is solved."""
+    exception); those that can be written as a GoalState get the same code from
+    ``convert.task_from_goal`` and the same ErrorCode from the planner; nothing is solved."""
+    from ciscvx_core.pipeline import robot_model
+    from ciscvx_core.transcription.task import TaskError
     planner = RecordingPlanner.make(ros)
     client = clients()
 
@@ -549,11 +552,14 @@ def test_malformed_task_mappings_raise_task_errors_and_planner_agrees(ros, clien
         d, kind = case
         err = expect_task_error(d)
         try:
-            goal = convert.goal_from_task_dict(d, request_id=f'task-{kind}')
+            goal = convert.goal_from_task_file(d, request_id=f'task-{kind}')
         except ValueError:      # e.g. an integer no float holds: no GoalState can carry it
             return
+        with pytest.raises(TaskError) as info:
+            convert.task_from_goal(goal, robot_model)
+        assert info.value.code is err.code, (kind, err.message, info.value.message)
         r = client.wait_result(client.send(goal), timeout=20.0).result
-        assert r.error_code.value == convert.task_error_code(err.code), (
+        assert r.error_code.value == convert.codes(err.code)[1], (
             kind, err.message, convert.error_name(r.error_code), r.error_msg)
 
     @examples(60)
@@ -562,7 +568,7 @@ def test_malformed_task_mappings_raise_task_errors_and_planner_agrees(ros, clien
         d, kind = case
         expect_task_error(d)
         try:       # the client-side conversion refuses what it cannot write, cleanly
-            convert.goal_from_task_dict(d)
+            convert.goal_from_task_file(d)
         except ValueError:
             pass
 
@@ -586,7 +592,7 @@ YAML_TEXT = st.one_of(
 def test_malformed_task_files_raise_task_errors(tmp_path):
     from ciscvx_core.io.tasks import load_task_file
     from ciscvx_core.pipeline import robot_model
-    from ciscvx_core.transcription.task import TASK_ERROR_CODES, TaskError
+    from ciscvx_core.transcription.task import TaskError
     path = tmp_path / 'task.yaml'
 
     @examples(60)
@@ -595,7 +601,7 @@ def test_malformed_task_files_raise_task_errors(tmp_path):
         path.write_text(text)
         with pytest.raises(TaskError) as info:
             load_task_file(str(path), robot_model)
-        assert info.value.code in TASK_ERROR_CODES and info.value.message
+        assert info.value.code.kind == 'task' and info.value.message
 
     check()
     with pytest.raises(TaskError) as info:

@@ -13,7 +13,8 @@ from ciscvx_core.canonical import (Block, Bounds, ConvexSubproblem, GroupData, L
                                    LinearizedEquality,
                                    LinearizedInequality, Objective, Term, VariableLayout)
 from ciscvx_core.config import ScpSettings
-from ciscvx_core.scp import Linearization, ScpProblem, ScpStatus
+from ciscvx_core.outcome import Outcome
+from ciscvx_core.scp import Linearization, ScpProblem
 
 SETTINGS = ScpSettings(w_px=1.0, w_ep=100.0)
 
@@ -56,7 +57,7 @@ def test_protocol():
 def test_converges_to_better_complementary_point():
     records = []
     res = scp.solve(Toy(), np.array([0.5, 0.5]), SETTINGS, callback=records.append)
-    assert res.status == ScpStatus.CONVERGED and res.converged, res.message
+    assert res.status == Outcome.CONVERGED and res.converged, res.message
     assert res.status == 'converged'
     assert res.delta <= SETTINGS.delta_min
     assert res.J_px <= SETTINGS.eps_px and res.J_ep <= SETTINGS.eps_ep
@@ -82,7 +83,7 @@ def test_fixed_delta_holds_delta_and_ends_by_the_J_criteria():
     fixed = SETTINGS.replace(delta0=0.02, delta_min=0.02, fixed_delta=True)
     records = []
     res = scp.solve(Toy(), np.array([0.5, 0.5]), fixed, callback=records.append)
-    assert res.status == ScpStatus.CONVERGED, res.message
+    assert res.status == Outcome.CONVERGED, res.message
     assert 'fixed delta=0.02' in res.message
     assert all(r.delta == 0.02 and r.delta_next == 0.02 and r.rule == 'fixed' for r in records)
     assert res.J_px <= fixed.eps_px and res.J_ep <= fixed.eps_ep
@@ -106,7 +107,7 @@ def test_should_stop_cancels_and_returns_best_iterate():
     seen = []
     res = scp.solve(Toy(), np.array([0.5, 0.5]), SETTINGS, callback=seen.append,
                     should_stop=lambda: len(seen) >= n_stop)
-    assert res.status == ScpStatus.CANCELED and 'cancel' in res.message
+    assert res.status == Outcome.CANCELED and 'cancel' in res.message
     assert res.iterations == n_stop
     # reproduce with init/step and pick the best by the documented rule
     prob = Toy()
@@ -126,7 +127,7 @@ def test_should_stop_cancels_and_returns_best_iterate():
 def test_infeasible_bounds_end_subproblem_failed():
     res = scp.solve(Toy([lambda idx: Bounds(idx[:1], lo=2.0, hi=1.0, name='bad')]),
                     np.array([0.5, 0.5]), SETTINGS)
-    assert res.status == ScpStatus.SUBPROBLEM_FAILED
+    assert res.status == Outcome.SUBPROBLEM_FAILED
     assert 'infeasible' in res.message and "'bad'" in res.message
     assert res.iterations == 1 and res.best_iteration == 0
     np.testing.assert_array_equal(res.z, [0.5, 0.5])
@@ -144,16 +145,16 @@ def test_contradictory_hard_rows_end_subproblem_failed():
 @pytest.mark.parametrize('flag', [False, True])
 def test_nan_linearization_ends_numerical_error(flag):
     res = scp.solve(Toy(nan_at=4, flag_nonfinite=flag), np.array([0.5, 0.5]), SETTINGS)
-    assert res.status == ScpStatus.NUMERICAL_ERROR
+    assert res.status == Outcome.NUMERICAL_ERROR
     assert 'non-finite' in res.message and res.iterations == 3
     assert np.all(np.isfinite(res.z))
 
 
 def test_max_iterations_and_time_limit():
     res = scp.solve(Toy(), np.array([0.5, 0.5]), SETTINGS.replace(max_iterations=5))
-    assert res.status == ScpStatus.MAX_ITERATIONS and res.iterations == 5
+    assert res.status == Outcome.MAX_ITERATIONS and res.iterations == 5
     res = scp.solve(Toy(), np.array([0.5, 0.5]), SETTINGS.replace(time_limit_s=1e-9))
-    assert res.status == ScpStatus.TIME_LIMIT and res.iterations <= 1
+    assert res.status == Outcome.TIME_LIMIT and res.iterations <= 1
 
 
 def test_bad_inputs_raise():
@@ -207,7 +208,7 @@ def test_violation_shows_the_cycle_that_J_ep_hides(w_px, converges):
     the new iterate) is ~0 at every iteration while the violation stays O(1); when they
     converge, both vanish."""
     state, z = _run(Circle(), CIRCLE.replace(w_px=w_px), np.array([1.0, 0.0]))
-    assert (state.status == ScpStatus.CONVERGED) == converges, state.message
+    assert (state.status == Outcome.CONVERGED) == converges, state.message
     for r, zj in zip(state.records, z):
         assert r.violation == pytest.approx(Circle.RS * abs(zj @ zj - 1.0), rel=1e-12,
                                             abs=1e-15)

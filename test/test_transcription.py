@@ -6,7 +6,8 @@ import pytest
 
 import ciscvx_core  # noqa: F401  (float64, XLA flags)
 from ciscvx_core.config import SolverSettings
-from ciscvx_core.io.outputs import solution_arrays, write_outputs
+from ciscvx_core.io.outputs import npz_arrays, read_npz, write_outputs
+from ciscvx_core.outcome import Outcome
 from ciscvx_core.io.tasks import task_from_dict
 from ciscvx_core.pipeline import build_problem, robot_model, solve
 from ciscvx_core.transcription.reference import ReferenceMotion
@@ -179,7 +180,7 @@ def test_task_validation_names_the_problem(change, code):
     task.update(change)
     with pytest.raises(TaskError) as err:
         task_from_dict(task, robot_model)
-    assert err.value.code == code
+    assert err.value.code == code and err.value.code is Outcome(code)
     assert err.value.message
 
 
@@ -188,21 +189,25 @@ def test_small_solve_reports_honestly_and_writes_the_contract(small, tmp_path):
     settings, model, p = small
     records = []
     result = solve(p.task, settings, model=model, callback=records.append)
-    assert result.status == 'max_iterations' and not result.valid
+    assert result.status is Outcome.MAX_ITERATIONS and not result.valid
     assert [r.iteration for r in records] == [1, 2, 3]
-    N, M = settings.nodes, result.trajectory['t'].size
-    assert result.trajectory['t_nodes'].shape == (N,)
-    assert np.all(np.diff(result.trajectory['t']) >= 0)
-    assert result.final_time_s == pytest.approx(result.trajectory['t'][-1])
-    arrays = solution_arrays(result)
+    plan = result.plan
+    N, M = settings.nodes, plan.t.size
+    assert plan.t_nodes.shape == (N,)
+    assert np.all(np.diff(plan.t) >= 0)
+    assert result.final_time_s == pytest.approx(plan.t[-1])
+    assert plan.check() is plan and plan.terrain == p.task.terrain
+    nc = model.n_contacts
     for key, shape in dict(qpos=(M, model.nq_mj), qvel=(M, model.nv_mj), qacc=(M, model.nv_mj),
                            ctrl=(M, model.n_act), tau=(M, model.n_act),
-                           contact_force=(M, model.n_contacts, 2),
-                           contact_impulse=(N, model.n_contacts, 2), sd=(M, model.n_contacts),
-                           xmax=(M, model.nq), contact_local=(model.n_contacts, 3)).items():
-        assert arrays[key].shape == shape, key
-    np.testing.assert_allclose(arrays['ctrl'] * model.actuator_gear, arrays['tau'])
-    np.testing.assert_allclose(arrays['qpos'][0], model.default_qpos, atol=1e-9)
+                           contact_force=(M, nc, 2), contact_impulse=(N, nc, 2), sd=(M, nc),
+                           xmax=(M, model.nq), contact_local=(nc, 3),
+                           contact_mode=(N - 1, nc), impact=(N, nc),
+                           effort=(M, model.nq_mj)).items():
+        assert getattr(plan, key).shape == shape, key
+    np.testing.assert_allclose(plan.ctrl * model.actuator_gear, plan.tau)
+    np.testing.assert_allclose(plan.qpos[0], model.default_qpos, atol=1e-9)
+    assert np.array_equal(result.contact_modes, plan.contact_mode)
     paths = write_outputs(result, str(tmp_path), figures=False)
     summary = json.load(open(paths[0]))
     for key in ('status', 'iterations', 'solve_time_s', 'compile_time_s', 'phase_ms', 'delta',
@@ -214,3 +219,13 @@ def test_small_solve_reports_honestly_and_writes_the_contract(small, tmp_path):
     npz = np.load(paths[1])
     assert list(npz['joint_names']) == list(model.joint_names)
     assert json.loads(str(npz['terrain']))['kind'] == 'flat'
+    assert sorted(npz.files) == sorted(npz_arrays(plan))
+    back = read_npz(paths[1])             # every field but effort (not in the file) comes back
+    for name in back.__dataclass_fields__:
+        want, got = getattr(plan, name), getattr(back, name)
+        if name == 'effort':
+            assert got is None
+        elif isinstance(want, np.ndarray):
+            assert got.dtype == want.dtype and np.array_equal(got, want), name
+        else:
+            assert got == want, name

@@ -49,10 +49,10 @@ def plotly_figure(result, traces, plan=None):
                                      showlegend=False, legendgroup=name,
                                      hovertext=f'{name} {foot}'), 2, 2)
     if plan is not None:
-        tp = np.asarray(plan['t'])
-        fig.add_trace(go.Scatter(x=tp, y=np.asarray(plan['qpos'])[:, 0], name='CI-SCvx plan',
+        tp = np.asarray(plan.t)
+        fig.add_trace(go.Scatter(x=tp, y=np.asarray(plan.qpos)[:, 0], name='CI-SCvx plan',
                                  line=dict(color='#1f77b4', dash='dot')), 1, 1)
-        fig.add_trace(go.Scatter(x=tp, y=np.asarray(plan['qpos'])[:, 2], showlegend=False,
+        fig.add_trace(go.Scatter(x=tp, y=np.asarray(plan.qpos)[:, 2], showlegend=False,
                                  line=dict(color='#1f77b4', dash='dot')), 1, 2)
     sweeps = result['ps_baseline'].get('sweep', {})
     marks = {'noise': 'circle', 'ctrl': 'diamond'}

@@ -111,12 +111,12 @@ def run_baseline(model, seed, weights=ce.BaselineWeights(), sampler=None,
 
 def run_tracking(model, plan, seed, sampler=None, weights=None, duration_s=DURATION_S,
                  nthread=1):
-    """Predictive-sampling tracking of ``plan`` (arrays ``t, qpos, qvel, ctrl, tau``) from
+    """Predictive-sampling tracking of ``plan`` (a ``ciscvx_core.plan.Plan``) from
     ``env.reset(seed)``. Returns ``(metrics, trace)``; metrics include the RMS state error to
     the plan at the env steps."""
     cfg = SamplerConfig(frame_skip=FRAME_SKIP, seed=seed, nthread=nthread,
                         **(sampler or TRACKING_SAMPLER))
-    ref = PlanReference.from_arrays(plan)
+    ref = PlanReference(plan.t, plan.qpos, plan.qvel, plan.ctrl, plan.tau)
     tracker = PlanTracker(model, ref, cfg, weights=weights)
     try:
         metrics, trace = _closed_loop(lambda s, d: tracker.control(s, d.qacc_warmstart),
@@ -196,10 +196,9 @@ def pick_warm_start(runs, goal_distance, tolerance=INIT_TOLERANCE):
 def solve_plan(task_path, max_iterations=None, time_limit_s=None, init_rollout=None):
     """Solve the task with CI-SCvx, from the naive guess or, with ``init_rollout`` = ``(trace,
     actions)`` of an env rollout, warm-started from it (:func:`reference_from_rollout`, scaled
-    to the task's forward goal). Returns ``(info, arrays)``: ``info`` the solve summary (status,
-    valid, …), ``arrays`` the ``solution.npz`` arrays of the returned (best) iterate."""
+    to the task's forward goal). Returns ``(info, plan)``: ``info`` the solve summary (status,
+    valid, …), ``plan`` the ``Plan`` of the returned (best) iterate."""
     from .. import pipeline
-    from ..io.outputs import solution_arrays
     from ..io.tasks import load_task_file
     task, settings, model = load_task_file(task_path, pipeline.robot_model)
     reference = None
@@ -222,19 +221,20 @@ def solve_plan(task_path, max_iterations=None, time_limit_s=None, init_rollout=N
 
     res = pipeline.solve(task, settings, model=model, callback=progress,
                          reference=reference)
-    info = dict(status=res.status, valid=bool(res.valid), message=res.message,
+    info = dict(status=str(res.status), valid=bool(res.valid), message=res.message,
                 iterations=res.iterations, solve_time_s=res.solve_time_s,
                 compile_time_s=res.compile_time_s, delta=res.delta, J_px=res.J_px,
                 J_ep=res.J_ep, cost=res.cost, plan_torque_cost=res.torque_cost,
                 final_time_s=res.final_time_s, verification=res.verification.as_dict(),
                 task=os.path.abspath(task_path), settings_overrides=overrides,
                 initialization=dict(kind='naive' if reference is None else 'rollout'))
-    return info, solution_arrays(res)
+    return info, res.plan
 
 
 def load_plan(npz_path):
-    """A plan from ``solution.npz`` (+ ``summary.json`` beside it for its status)."""
-    arrays = dict(np.load(npz_path))
+    """``(info, Plan)`` of a ``solution.npz`` (+ ``summary.json`` beside it for its status)."""
+    from ..io.outputs import read_npz
+    plan = read_npz(npz_path)
     summary = os.path.join(os.path.dirname(os.path.abspath(npz_path)), 'summary.json')
     info = dict(status='unknown', valid=False, plan=os.path.abspath(npz_path),
                 message='no summary.json beside the plan: its status is unknown')
@@ -244,7 +244,7 @@ def load_plan(npz_path):
         info.update(status=s.get('status', 'unknown'), valid=bool(s.get('valid', False)),
                     message=s.get('message', ''), iterations=s.get('iterations'),
                     plan_torque_cost=s.get('torque_cost'), final_time_s=s.get('final_time_s'))
-    return info, arrays
+    return info, plan
 
 
 # ------------------------------------------------------------------------------------------------
@@ -419,7 +419,8 @@ def main(argv=None):
             plan_info['initialization'].update(
                 rule=WARM_START_RULE, noise=key[0], ctrl_weight=key[1], seed=key[2],
                 distance_m=m0['distance_m'], torque_cost=m0['torque_cost'])
-        np.savez(os.path.join(args.out, 'ci_scvx_solution.npz'), **plan)
+        from ..io.outputs import write_npz
+        write_npz(plan, os.path.join(args.out, 'ci_scvx_solution.npz'))
         log(f'  status {plan_info["status"]}: {plan_info["message"]}')
 
     # 3. tracking ----------------------------------------------------------------------------

@@ -12,6 +12,7 @@
 import yaml
 
 from ..config import SolverSettings
+from ..outcome import Outcome
 from ..robots import ROBOT_NAMES
 from ..transcription.task import TaskError, make_task
 
@@ -23,7 +24,7 @@ def terrain_dict(spec):
     if spec is None:
         return {'kind': 'flat'}
     if not isinstance(spec, dict):
-        raise TaskError('unknown_terrain', f'terrain must be a mapping, got {spec!r}')
+        raise TaskError(Outcome.UNKNOWN_TERRAIN, f'terrain must be a mapping, got {spec!r}')
     spec = dict(spec)
     if 'type' in spec:
         spec['kind'] = spec.pop('type')
@@ -37,22 +38,22 @@ def task_from_dict(d, load_model, base_settings=None):
     Raises :class:`TaskError` with a code and a readable message.
     """
     if not isinstance(d, dict):
-        raise TaskError('invalid_task',
+        raise TaskError(Outcome.INVALID_TASK,
                         'a task must be a mapping with keys ' + ', '.join(TASK_KEYS))
     unknown = sorted(repr(k) if not isinstance(k, str) else k for k in set(d) - set(TASK_KEYS))
     if unknown:
-        raise TaskError('invalid_task', f'unknown task key(s): {", ".join(unknown)}')
+        raise TaskError(Outcome.INVALID_TASK, f'unknown task key(s): {", ".join(unknown)}')
     robot = d.get('robot')
     if robot not in ROBOT_NAMES:
-        raise TaskError('unknown_robot',
+        raise TaskError(Outcome.UNKNOWN_ROBOT,
                         f'unknown robot {robot!r}; known: {", ".join(ROBOT_NAMES)}')
     solver = d.get('solver')
     if solver is not None and not isinstance(solver, dict):
-        raise TaskError('invalid_solver_override', 'solver must be a mapping of settings')
+        raise TaskError(Outcome.INVALID_SOLVER_OVERRIDE, 'solver must be a mapping of settings')
     try:
         settings = SolverSettings.from_dict(solver or {}, base=base_settings)
     except (ValueError, TypeError, ArithmeticError) as exc:
-        raise TaskError('invalid_solver_override', str(exc))
+        raise TaskError(Outcome.INVALID_SOLVER_OVERRIDE, str(exc))
     model = load_model(robot, settings)
     sections = {}
     for what in ('initial', 'goal', 'horizon'):
@@ -60,16 +61,16 @@ def task_from_dict(d, load_model, base_settings=None):
         if section is None:
             section = {}
         if not isinstance(section, dict):    # `goal: 0`, `goal: []` are mistakes, not "no goal"
-            raise TaskError('invalid_task', f'{what} must be a mapping, got {section!r:.60}')
+            raise TaskError(Outcome.INVALID_TASK, f'{what} must be a mapping, got {section!r:.60}')
         sections[what] = section
     initial, goal, horizon = sections['initial'], sections['goal'], sections['horizon']
     if 'qpos' not in initial:
-        raise TaskError('invalid_state', 'initial.qpos is required')
+        raise TaskError(Outcome.INVALID_STATE, 'initial.qpos is required')
     task = make_task(model, terrain=terrain_dict(d.get('terrain')),
                      initial_qpos=initial.get('qpos'), initial_qvel=initial.get('qvel'),
                      goal_qpos=goal.get('qpos'), goal_qvel=goal.get('qvel'),
                      t_min=horizon.get('min'), t_max=horizon.get('max'),
-                     solver=d.get('solver') or {}, name=str(d.get('name', '')))
+                     name=str(d.get('name', '')))
     return task, settings, model
 
 
@@ -79,9 +80,9 @@ def load_task_file(path, load_model, base_settings=None):
         with open(path) as f:
             d = yaml.safe_load(f)
     except OSError as exc:
-        raise TaskError('invalid_task', f'cannot read task file {path}: {exc}')
+        raise TaskError(Outcome.INVALID_TASK, f'cannot read task file {path}: {exc}')
     except yaml.YAMLError as exc:
-        raise TaskError('invalid_task', f'task file {path} is not valid YAML: {exc}')
+        raise TaskError(Outcome.INVALID_TASK, f'task file {path} is not valid YAML: {exc}')
     except RecursionError:
-        raise TaskError('invalid_task', f'task file {path} is nested too deeply') from None
+        raise TaskError(Outcome.INVALID_TASK, f'task file {path} is nested too deeply') from None
     return task_from_dict(d, load_model, base_settings)

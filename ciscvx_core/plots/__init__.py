@@ -1,5 +1,6 @@
-"""Plotly figures of a CI-SCvx solution (the paper's Figs. 2-3): gait, contact forces and
-impulses, friction / stick-slip, SCP convergence and joint torques.
+"""Plotly figures of a CI-SCvx plan (the paper's Figs. 2-3): gait, contact forces and
+impulses, friction / stick-slip, SCP convergence and joint torques. They read a
+:class:`~ciscvx_core.plan.Plan` and the SCP history.
 
 plotly is imported lazily inside the figure builders, so importing this package is cheap.
 

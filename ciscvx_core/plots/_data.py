@@ -1,8 +1,7 @@
-"""NumPy-only helpers that read a solution dict (the arrays of ``solution.npz``) for plotting.
+"""NumPy-only helpers that read a :class:`~ciscvx_core.plan.Plan` for plotting.
 
 Nothing here imports plotly, so these helpers are cheap and testable on their own.
 """
-import json
 from collections.abc import Mapping
 
 import numpy as np
@@ -14,65 +13,31 @@ MODE_NONE, MODE_STICK, MODE_SLIP = 0, 1, 2
 HISTORY_KEYS = ('delta', 'J_px', 'J_ep', 'cost')
 
 
-def as_str(value, default=''):
-    """A Python str from a str, bytes or 0-d / 1-element numpy array (``np.savez`` of a str)."""
-    if value is None:
-        return default
-    if isinstance(value, np.ndarray):
-        if value.size != 1:
-            raise ValueError('expected a scalar string, got an array of shape %s' % (value.shape,))
-        value = value.reshape(()).item()
-    if isinstance(value, bytes):
-        value = value.decode('utf-8')
-    return str(value)
-
-
-def as_str_list(value):
-    """A list of str from a 1-d array of names (or a list / None)."""
-    if value is None:
-        return []
-    return [as_str(v) if isinstance(v, (bytes, np.ndarray)) else str(v)
-            for v in np.asarray(value).reshape(-1).tolist()]
-
-
-def normalize_solution(solution):
-    """A plain dict of numpy arrays from a dict or an ``np.load`` result; checks the core shapes.
-
-    Raises ValueError on missing required arrays or inconsistent first dimensions.
-    """
-    if not isinstance(solution, Mapping):
-        raise TypeError('solution must be a mapping of arrays, got %s' % type(solution).__name__)
-    sol = {k: np.asarray(solution[k]) for k in solution.keys()}
+def check_plan(plan):
+    """``plan`` (a :class:`~ciscvx_core.plan.Plan`) when it has what the figures draw (``t``,
+    ``t_nodes``, ``qpos``, ``contact_force``, ``xmax``) with consistent first axes
+    (``Plan.check``); else ValueError naming the field."""
+    from ..plan import Plan
+    if not isinstance(plan, Plan):
+        raise TypeError('the figures read a ciscvx_core.plan.Plan, got %s' % type(plan).__name__)
+    plan.check()
     for key in ('t_nodes', 't', 'qpos', 'contact_force', 'xmax'):
-        if key not in sol:
-            raise ValueError('solution lacks the array %r' % key)
-    M = sol['t'].shape[0]
-    for key in ('qpos', 'qvel', 'qacc', 'ctrl', 'tau', 'contact_force', 'sd', 'xmax',
-                'contact_point', 'contact_vt', 'gamma', 'friction_margin', 'link_segments',
-                'com'):
-        if key in sol and sol[key].shape[0] != M:
-            raise ValueError('%s has %d rows but t has %d' % (key, sol[key].shape[0], M))
-    N = sol['t_nodes'].shape[0]
-    for key, rows in (('contact_impulse', N), ('impact', N), ('contact_mode', N - 1)):
-        if key in sol and sol[key].shape[0] != rows:
-            raise ValueError('%s has %d rows, expected %d' % (key, sol[key].shape[0], rows))
-    return sol
+        if getattr(plan, key) is None:
+            raise ValueError('plan lacks the array %r' % key)
+    return plan
 
 
-def terrain_spec(solution):
-    """(kind, amplitude, wavelength) from the ``terrain`` JSON string (flat when absent)."""
-    raw = solution.get('terrain')
-    spec = {} if raw is None else raw
-    if not isinstance(spec, Mapping):
-        text = as_str(raw).strip()
-        spec = json.loads(text) if text else {}
-    kind = str(spec.get('kind', 'flat'))
-    return kind, float(spec.get('amplitude', 0.0)), float(spec.get('wavelength', 1.0))
+def terrain_spec(plan):
+    """(kind, amplitude, wavelength) of the plan's terrain (flat when it has none)."""
+    terrain = plan.terrain
+    if terrain is None:
+        return 'flat', 0.0, 1.0
+    return str(terrain.kind), float(terrain.amplitude), float(terrain.wavelength)
 
 
-def terrain_height(solution, x):
+def terrain_height(plan, x):
     """Terrain height z(x) (z = A sin(2 pi x / wavelength) for ``sinusoid``, else 0)."""
-    kind, amplitude, wavelength = terrain_spec(solution)
+    kind, amplitude, wavelength = terrain_spec(plan)
     x = np.asarray(x, dtype=float)
     if kind == 'sinusoid':
         return amplitude * np.sin(2.0 * np.pi * x / wavelength)
@@ -130,21 +95,21 @@ def intermediate_indices(t, t_nodes, per_interval):
     return np.asarray(out, dtype=int)
 
 
-def contact_intervals(solution, contact):
+def contact_intervals(plan, contact):
     """List of (t0, t1, mode) for the node intervals with sustained contact (mode > 0)."""
-    modes = solution.get('contact_mode')
+    modes = plan.contact_mode
     if modes is None:
         return []
-    t_nodes = np.asarray(solution['t_nodes'], dtype=float)
+    t_nodes = np.asarray(plan.t_nodes, dtype=float)
     modes = np.asarray(modes)
     return [(float(t_nodes[k]), float(t_nodes[k + 1]), int(modes[k, contact]))
             for k in range(modes.shape[0]) if modes[k, contact] > MODE_NONE]
 
 
-def contact_labels(solution):
+def contact_labels(plan):
     """A readable label per contact, e.g. ``'c0 (shin_left)'``."""
-    nc = np.asarray(solution['contact_force']).shape[1]
-    bodies = as_str_list(solution.get('contact_body'))
+    nc = np.asarray(plan.contact_force).shape[1]
+    bodies = [str(b) for b in (plan.contact_body or ())]
     return ['c%d (%s)' % (i, bodies[i]) if i < len(bodies) else 'c%d' % i for i in range(nc)]
 
 

@@ -2,18 +2,17 @@
 import json
 import os
 
-import numpy as np
-
 from .figures import build_figures
 
 
-def write_figures(out_dir, solution, history, intermediate_per_interval=2):
-    """Write ``<name>.html`` for every figure of :func:`build_figures` into ``out_dir``.
+def write_figures(out_dir, plan, history, intermediate_per_interval=2):
+    """Write ``<name>.html`` for every figure of :func:`build_figures` of ``plan`` (a
+    :class:`~ciscvx_core.plan.Plan`) and ``history`` into ``out_dir``.
 
     Each file embeds plotly.js (``include_plotlyjs=True``, about 4.7 MB) so it opens without a
     network connection. Returns the paths written, in :data:`FIGURE_NAMES` order.
     """
-    figures = build_figures(solution, history,
+    figures = build_figures(plan, history,
                             intermediate_per_interval=intermediate_per_interval)
     out_dir = os.fspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
@@ -27,9 +26,9 @@ def write_figures(out_dir, solution, history, intermediate_per_interval=2):
 
 
 def load_solution(path):
-    """The arrays of a ``solution.npz`` as a plain dict (strings kept as numpy str arrays)."""
-    with np.load(os.fspath(path), allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
+    """The :class:`~ciscvx_core.plan.Plan` of a ``solution.npz`` (``io.outputs.read_npz``)."""
+    from ..io.outputs import read_npz
+    return read_npz(path)
 
 
 def load_history(path):

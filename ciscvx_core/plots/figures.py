@@ -1,7 +1,8 @@
 """Plotly figures of a CI-SCvx solution, after the paper's Figs. 2-3 (Sec. VI).
 
-Every builder takes the solution dict (the arrays of ``solution.npz``) and returns a
-``plotly.graph_objects.Figure``; plotly is imported inside the functions only.
+Every builder takes a :class:`~ciscvx_core.plan.Plan` (the solve's, or ``io.outputs.read_npz``
+of a ``solution.npz``) or the SCP history and returns a ``plotly.graph_objects.Figure``; plotly
+is imported inside the functions only.
 """
 import numpy as np
 
@@ -20,8 +21,8 @@ SHADE_NAMES = {D.MODE_STICK: 'sustained contact (stick)', D.MODE_SLIP: 'sustaine
 TEMPLATE = 'plotly_white'
 
 
-def _robot(solution):
-    return D.as_str(solution.get('robot'), 'robot') or 'robot'
+def _robot(plan):
+    return str(plan.robot or 'robot')
 
 
 def _pose_xy(segments):
@@ -33,12 +34,12 @@ def _pose_xy(segments):
     return xs, zs
 
 
-def _shade_contact(fig, solution, contact, row, shown):
+def _shade_contact(fig, plan, contact, row, shown):
     """Gray rectangles over the node intervals where ``contact`` is in sustained contact.
 
     ``shown`` (a set of modes) makes each mode appear once in the legend. Returns the count.
     """
-    intervals = D.contact_intervals(solution, contact)
+    intervals = D.contact_intervals(plan, contact)
     for t0, t1, mode in intervals:
         mode = D.MODE_SLIP if mode >= D.MODE_SLIP else D.MODE_STICK
         fig.add_vrect(x0=t0, x1=t1, row=row, col=1, layer='below', line_width=0,
@@ -63,22 +64,23 @@ def _stems(t, values):
     return xs, ys, sizes
 
 
-def gait_figure(solution, intermediate_per_interval=2):
+def gait_figure(plan, intermediate_per_interval=2):
     """Fig. 2a/3a: terrain, link segments at the nodes (post-impact sample of an impact node) and
     a few faint intermediate poses, the root-link COM trace (orange) and contact traces (cyan)."""
     import plotly.colors as pc
     import plotly.graph_objects as go
 
-    sol = D.normalize_solution(solution)
-    t, t_nodes = sol['t'].astype(float), sol['t_nodes'].astype(float)
-    segs = sol.get('link_segments')
-    cpts = sol.get('contact_point')
+    sol = D.check_plan(plan)
+    t, t_nodes = np.asarray(sol.t, dtype=float), np.asarray(sol.t_nodes, dtype=float)
+    xmax = np.asarray(sol.xmax, dtype=float)
+    segs = sol.link_segments
+    cpts = sol.contact_point
     labels = D.contact_labels(sol)
     node_idx = D.node_fine_indices(t, t_nodes)
     fig = go.Figure()
 
-    xs = [sol['xmax'][:, 0]]
-    zs = [sol['xmax'][:, 1]]
+    xs = [xmax[:, 0]]
+    zs = [xmax[:, 1]]
     if segs is not None:
         xs.append(segs[..., 0].ravel())
         zs.append(segs[..., 1].ravel())
@@ -125,7 +127,7 @@ def gait_figure(solution, intermediate_per_interval=2):
                               '<extra></extra>' % (k, t_nodes[k])))
 
     fig.add_trace(go.Scatter(
-        x=sol['xmax'][:, 0], y=sol['xmax'][:, 1], mode='lines',
+        x=xmax[:, 0], y=xmax[:, 1], mode='lines',
         line=dict(color=ROOT_COM_COLOR, width=2.5), customdata=t,
         name='root link COM', hovertemplate='t = %{customdata:.3f} s<br>x = %{x:.3f} m, '
                                             'z = %{y:.3f} m<extra>root COM</extra>'))
@@ -138,7 +140,7 @@ def gait_figure(solution, intermediate_per_interval=2):
                 name='contact %s' % label,
                 hovertemplate='t = %%{customdata:.3f} s<br>x = %%{x:.3f} m, z = %%{y:.3f} m'
                               '<extra>%s</extra>' % label))
-        impact = sol.get('impact')
+        impact = sol.impact
         if impact is not None and np.any(impact):
             kk, cc = np.nonzero(np.asarray(impact, dtype=bool))
             ii = node_idx[kk]
@@ -148,9 +150,9 @@ def gait_figure(solution, intermediate_per_interval=2):
                 text=['%s at node %d (t = %.3f s)' % (labels[c], k, t_nodes[k])
                       for k, c in zip(kk, cc)],
                 hovertemplate='%{text}<extra>impact</extra>'))
-    if 'com' in sol:
+    if sol.com is not None:
         fig.add_trace(go.Scatter(
-            x=sol['com'][:, 0], y=sol['com'][:, 1], mode='lines', visible='legendonly',
+            x=sol.com[:, 0], y=sol.com[:, 1], mode='lines', visible='legendonly',
             line=dict(color='#9467bd', width=1.5, dash='dot'), name='whole-body COM'))
 
     fig.update_layout(
@@ -161,10 +163,10 @@ def gait_figure(solution, intermediate_per_interval=2):
     return fig
 
 
-def _contact_subplots(solution, title_fmt):
+def _contact_subplots(plan, title_fmt):
     from plotly.subplots import make_subplots
 
-    labels = D.contact_labels(solution)
+    labels = D.contact_labels(plan)
     rows = max(len(labels), 1)
     fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.08,
                         specs=[[{'secondary_y': True}]] * rows,
@@ -172,15 +174,15 @@ def _contact_subplots(solution, title_fmt):
     return fig, labels, rows
 
 
-def contact_forces_figure(solution):
+def contact_forces_figure(plan):
     """Fig. 2b: per contact the normal / tangential contact forces over ``t`` (left axis, N)
     and the impulses as stems at ``t_nodes`` (right axis, N s); sustained contact shaded."""
     import plotly.graph_objects as go
 
-    sol = D.normalize_solution(solution)
-    t, t_nodes = sol['t'].astype(float), sol['t_nodes'].astype(float)
-    force = sol['contact_force'].astype(float)
-    impulse = sol.get('contact_impulse')
+    sol = D.check_plan(plan)
+    t, t_nodes = np.asarray(sol.t, dtype=float), np.asarray(sol.t_nodes, dtype=float)
+    force = np.asarray(sol.contact_force, dtype=float)
+    impulse = sol.contact_impulse
     fig, labels, rows = _contact_subplots(sol, 'contact %s')
     shown = set()
     comp = (('normal', 1, '#1f77b4'), ('tangential', 0, '#d62728'))
@@ -216,13 +218,13 @@ def contact_forces_figure(solution):
     return fig
 
 
-def friction_figure(solution):
+def friction_figure(plan):
     """Fig. 3b: per contact the tangential velocity, the max-dissipation multiplier gamma (left
     axis, m/s) and the friction-cone term mu phi_n - |phi_t| (right axis, N); shaded as Fig. 2b."""
     import plotly.graph_objects as go
 
-    sol = D.normalize_solution(solution)
-    t = sol['t'].astype(float)
+    sol = D.check_plan(plan)
+    t = np.asarray(sol.t, dtype=float)
     fig, labels, rows = _contact_subplots(sol, 'contact %s')
     shown = set()
     series = (('contact_vt', 'tangential velocity v<sub>t</sub>', 'm/s', '#1f77b4', False),
@@ -232,10 +234,11 @@ def friction_figure(solution):
     for c, label in enumerate(labels):
         row = c + 1
         for key, name, unit, color, right in series:
-            if key not in sol:
+            values = getattr(sol, key)
+            if values is None:
                 continue
             fig.add_trace(go.Scatter(
-                x=t, y=sol[key][:, c].astype(float), mode='lines',
+                x=t, y=np.asarray(values[:, c], dtype=float), mode='lines',
                 line=dict(color=color, width=2, dash='dash' if right else 'solid'),
                 name=name, legendgroup=key, showlegend=c == 0,
                 hovertemplate=_hover(name, unit, label)),
@@ -296,15 +299,15 @@ def convergence_figure(history):
     return fig
 
 
-def joint_torques_figure(solution):
+def joint_torques_figure(plan):
     """Joint torques per actuator over ``t`` with the node times as dotted vertical lines."""
     import plotly.colors as pc
     import plotly.graph_objects as go
 
-    sol = D.normalize_solution(solution)
-    t, t_nodes = sol['t'].astype(float), sol['t_nodes'].astype(float)
-    tau = np.asarray(sol.get('tau', np.zeros((t.size, 0))), dtype=float)
-    names = D.as_str_list(sol.get('actuator_names'))
+    sol = D.check_plan(plan)
+    t, t_nodes = np.asarray(sol.t, dtype=float), np.asarray(sol.t_nodes, dtype=float)
+    tau = np.asarray(sol.tau if sol.tau is not None else np.zeros((t.size, 0)), dtype=float)
+    names = [str(n) for n in (sol.actuator_names or ())]
     palette = pc.qualitative.Plotly
     fig = go.Figure()
     for a in range(tau.shape[1]):
@@ -323,9 +326,11 @@ def joint_torques_figure(solution):
     return fig
 
 
-def build_figures(solution, history, intermediate_per_interval=2):
-    """All figures as ``{name: plotly Figure}`` keyed by :data:`FIGURE_NAMES`, in that order."""
-    sol = D.normalize_solution(solution)
+def build_figures(plan, history, intermediate_per_interval=2):
+    """All figures of ``plan`` and ``history`` (``IterationRecord`` objects or dicts with
+    ``iteration, delta, J_px, J_ep, cost``) as ``{name: plotly Figure}`` keyed by
+    :data:`FIGURE_NAMES`, in that order."""
+    sol = D.check_plan(plan)
     return {
         'gait': gait_figure(sol, intermediate_per_interval=intermediate_per_interval),
         'contact_forces': contact_forces_figure(sol),

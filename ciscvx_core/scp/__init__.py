@@ -3,7 +3,7 @@ from .homotopy import (BISECT, HOLD, SHRINK, DeltaUpdate, HomotopyHistory, next_
                        run_scripted, should_continue)
 from .loop import (Linearization, ScpProblem, ScpState, cancel, init, result, solve, step)
 from .result import IterationRecord, ScpResult
-from .status import ScpStatus
+from .status import ScpStatus   # deprecated alias of ciscvx_core.outcome.Outcome
 
 __all__ = [
     'ScpProblem', 'Linearization', 'ScpState', 'init', 'step', 'solve', 'cancel', 'result',

@@ -16,7 +16,7 @@ from ..canonical import ConvexSubproblem, Objective, VariableLayout
 from ..config import ScpSettings
 from .homotopy import HomotopyHistory
 from .result import IterationRecord, ScpResult
-from .status import ScpStatus
+from ..outcome import Outcome
 
 PHASES = ('linearize', 'canonicalize', 'solve', 'other')
 
@@ -64,7 +64,8 @@ class ScpState:
             linearized constraints held (J_ep <= eps_ep), then the smallest J_ep among the
             others; ties (and among the feasible ones) the smallest delta it was solved at, then
             the latest. A converged run returns its last iterate instead.
-        status: None while running, else the :class:`ScpStatus`; message: readable reason.
+        status: None while running, else an :class:`~ciscvx_core.outcome.Outcome` (one of
+            ``SCP_OUTCOMES``); message: readable reason.
         t_start: perf_counter at init; phase_ms: totals per phase.
     """
 
@@ -77,7 +78,7 @@ class ScpState:
     best_z: np.ndarray = None
     best_iteration: int = 0
     best_key: tuple = None
-    status: Optional[ScpStatus] = None
+    status: Optional[Outcome] = None
     message: str = ''
     t_start: float = 0.0
     phase_ms: dict = field(default_factory=lambda: {p: 0.0 for p in PHASES})
@@ -100,7 +101,7 @@ class ScpState:
         return time.perf_counter() - self.t_start
 
 
-def _finish(state: ScpState, status: ScpStatus, message: str, **changes) -> ScpState:
+def _finish(state: ScpState, status: Outcome, message: str, **changes) -> ScpState:
     return dataclasses.replace(state, status=status, message=message, **changes)
 
 
@@ -136,7 +137,7 @@ def init(problem: ScpProblem, z0: np.ndarray, settings: ScpSettings = None) -> S
                      t_start=time.perf_counter())
     if (not settings.fixed_delta
             and state.homotopy.done(settings.eps_px, settings.eps_ep, settings.delta_min)):
-        return _finish(state, ScpStatus.CONVERGED, 'converged at initialization')
+        return _finish(state, Outcome.CONVERGED, 'converged at initialization')
     return state
 
 
@@ -175,7 +176,7 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
         lin = problem.linearize(state.z, delta_j)
     except ArithmeticError as exc:  # overflow / floating-point errors of the model evaluation
         phase['linearize'] += 1e3 * (time.perf_counter() - t0)
-        return _finish(state, ScpStatus.NUMERICAL_ERROR,
+        return _finish(state, Outcome.NUMERICAL_ERROR,
                        f'linearization at iteration {j} (delta={delta_j:.3g}) failed: '
                        f'{type(exc).__name__}: {exc}', phase_ms=phase)
     t_lin = time.perf_counter()
@@ -183,7 +184,7 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
     bad += _nonfinite_groups(lin)
     if bad:
         phase['linearize'] += 1e3 * (t_lin - t0)
-        return _finish(state, ScpStatus.NUMERICAL_ERROR,
+        return _finish(state, Outcome.NUMERICAL_ERROR,
                        f'linearization at iteration {j} (delta={delta_j:.3g}) produced '
                        f'non-finite values in {", ".join(bad)}', phase_ms=phase)
     sub = state.subproblem
@@ -202,11 +203,11 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
         rec = IterationRecord(j + 1, delta_j, res.J_px, res.J_ep, res.cost, status_str, ms,
                               elapsed, objective=res.objective, sub_iterations=res.iterations,
                               linearize_timings=dict(lin.timings), **diag)
-        return _finish(state, ScpStatus.SUBPROBLEM_FAILED,
+        return _finish(state, Outcome.SUBPROBLEM_FAILED,
                        f'subproblem of iteration {j + 1} (delta={delta_j:.3g}) failed: '
                        f'{res.message}', records=state.records + (rec,), phase_ms=phase)
     if not (np.all(np.isfinite(res.z)) and np.isfinite(res.J_px) and np.isfinite(res.J_ep)):
-        return _finish(state, ScpStatus.NUMERICAL_ERROR,
+        return _finish(state, Outcome.NUMERICAL_ERROR,
                        f'subproblem of iteration {j + 1} returned non-finite values',
                        phase_ms=phase)
     if s.fixed_delta:
@@ -232,16 +233,16 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
     if done:
         at = (f'fixed delta={up.delta:.3g}' if s.fixed_delta
               else f'delta={up.delta:.3g} <= {s.delta_min:g}')
-        return _finish(new, ScpStatus.CONVERGED,
+        return _finish(new, Outcome.CONVERGED,
                        f'converged after {j + 1} iterations: J_px={res.J_px:.3g} <= '
                        f'{s.eps_px:g}, J_ep={res.J_ep:.3g} <= {s.eps_ep:g}, {at}',
                        best_z=z, best_iteration=j + 1, best_key=key)
     if j + 1 >= s.max_iterations:
-        return _finish(new, ScpStatus.MAX_ITERATIONS,
+        return _finish(new, Outcome.MAX_ITERATIONS,
                        f'reached max_iterations={s.max_iterations} (J_px={res.J_px:.3g}, '
                        f'J_ep={res.J_ep:.3g}, delta={up.delta:.3g})')
     if s.time_limit_s > 0 and elapsed >= s.time_limit_s:
-        return _finish(new, ScpStatus.TIME_LIMIT,
+        return _finish(new, Outcome.TIME_LIMIT,
                        f'time limit {s.time_limit_s:g} s reached after {j + 1} iterations')
     return new
 
@@ -250,7 +251,7 @@ def cancel(state: ScpState, message: str = 'canceled') -> ScpState:
     """Mark a running state CANCELED (the best iterate is kept)."""
     if state.done:
         return state
-    return _finish(state, ScpStatus.CANCELED, message)
+    return _finish(state, Outcome.CANCELED, message)
 
 
 def result(state: ScpState) -> ScpResult:
@@ -285,7 +286,7 @@ def solve(problem: ScpProblem, z0: np.ndarray, settings: ScpSettings = None,
             break
         s = state.settings
         if s.time_limit_s > 0 and state.elapsed_s() >= s.time_limit_s:
-            state = _finish(state, ScpStatus.TIME_LIMIT,
+            state = _finish(state, Outcome.TIME_LIMIT,
                             f'time limit {s.time_limit_s:g} s reached after '
                             f'{state.iteration} iterations')
             break

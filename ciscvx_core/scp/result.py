@@ -3,7 +3,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .status import ScpStatus
+from ..outcome import Outcome
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,8 @@ class ScpResult:
     """Outcome of :func:`scp.solve` (or :func:`scp.result` of a state).
 
     Attributes:
-        status: :class:`ScpStatus`; message: readable reason.
+        status: an :class:`~ciscvx_core.outcome.Outcome` (one of ``SCP_OUTCOMES``);
+            message: readable reason.
         iterations: subproblems solved.
         z: (n,) physical iterate returned: the last one when converged, else the best one
             (see ``ScpState`` for the rule); z0 when no subproblem succeeded.
@@ -65,7 +66,7 @@ class ScpResult:
         best_iteration: the iteration index of ``z`` (0 = z0).
     """
 
-    status: ScpStatus
+    status: Outcome
     message: str
     iterations: int
     z: np.ndarray
@@ -80,4 +81,4 @@ class ScpResult:
 
     @property
     def converged(self) -> bool:
-        return self.status == ScpStatus.CONVERGED
+        return self.status == Outcome.CONVERGED

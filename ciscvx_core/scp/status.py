@@ -1,16 +1,6 @@
-"""Terminal statuses of the SCP loop."""
-from enum import Enum
+"""Deprecated: the SCP loop's statuses are :class:`ciscvx_core.outcome.Outcome` members (its
+``SCP_OUTCOMES``). ``ScpStatus`` stays an alias only until ``pipeline._refine`` is moved onto
+``Outcome``."""
+from ..outcome import Outcome
 
-
-class ScpStatus(str, Enum):
-    """Why the SCP loop stopped (str values are stable for ROS results and logs)."""
-
-    CONVERGED = 'converged'
-    MAX_ITERATIONS = 'max_iterations'
-    SUBPROBLEM_FAILED = 'subproblem_failed'
-    TIME_LIMIT = 'time_limit'
-    CANCELED = 'canceled'
-    NUMERICAL_ERROR = 'numerical_error'
-
-    def __str__(self):
-        return self.value
+ScpStatus = Outcome

@@ -1,27 +1,29 @@
 """A planning task: robot, terrain, boundary states and horizon, validated before any solve.
 
-Validation failures raise :class:`TaskError` with a machine-readable ``code`` (mapped to
-``ciscvx_interfaces/ErrorCode`` by the ROS layer) and a readable message.
+Validation failures raise :class:`TaskError` with a task :class:`~ciscvx_core.outcome.Outcome`
+as its ``code`` (mapped to ``ciscvx_interfaces/ErrorCode`` by the ROS layer) and a readable
+message.
 """
 import numbers
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..dynamics.terrain import Terrain, terrain_from_dict
+from ..outcome import Outcome
 
 
 class TaskError(ValueError):
-    """A task that cannot be solved as given. ``code`` is one of :data:`TASK_ERROR_CODES`."""
+    """A task that cannot be solved as given. ``code``: an :class:`Outcome` of kind ``'task'``
+    (``UNKNOWN_ROBOT``, ..., ``INVALID_TASK``; its string value is accepted too)."""
 
     def __init__(self, code, message):
         super().__init__(message)
+        code = Outcome(code)
+        if code.kind != 'task':
+            raise ValueError(f'{code!r} is not a task outcome')
         self.code = code
         self.message = message
-
-
-TASK_ERROR_CODES = ('unknown_robot', 'unknown_terrain', 'invalid_state', 'goal_outside_limits',
-                    'invalid_horizon', 'invalid_solver_override', 'invalid_task')
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,7 +42,6 @@ class Task:
     goal_qvel: np.ndarray
     t_min: float
     t_max: float
-    solver: dict = field(default_factory=dict)   # solver overrides as given (validated later)
     name: str = ''
 
 
@@ -57,17 +58,17 @@ def _vector(value, length, what, allow_nan):
         value = []
     if isinstance(value, (list, tuple)):
         if len(value) != length:
-            raise TaskError('invalid_state',
+            raise TaskError(Outcome.INVALID_STATE,
                             f'{what} has {len(value)} entries, the robot needs {length}')
         bad = [k for k, v in enumerate(value)
                if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real)]
         if bad:
-            raise TaskError('invalid_state', f'{what} must be a list of numbers; entries '
+            raise TaskError(Outcome.INVALID_STATE, f'{what} must be a list of numbers; entries '
                             f'{bad[:8]} are not (got {_short(value[bad[0]])})')
         try:
             arr = np.array(value, dtype=float)
         except (OverflowError, TypeError, ValueError):
-            raise TaskError('invalid_state', f'{what} has entries too large for a float')
+            raise TaskError(Outcome.INVALID_STATE, f'{what} has entries too large for a float')
     else:
         arr = np.asarray(None)
         if not isinstance(value, (str, bytes, dict)):
@@ -76,15 +77,15 @@ def _vector(value, length, what, allow_nan):
             except (OverflowError, TypeError, ValueError):
                 pass
         if arr.ndim == 0 or arr.dtype.kind not in 'iuf':
-            raise TaskError('invalid_state', f'{what} must be a list of {length} numbers, got '
-                            f'{_short(value)}')
+            raise TaskError(Outcome.INVALID_STATE, f'{what} must be a list of {length} '
+                            f'numbers, got {_short(value)}')
         if arr.size != length:
-            raise TaskError('invalid_state',
+            raise TaskError(Outcome.INVALID_STATE,
                             f'{what} has {arr.size} entries, the robot needs {length}')
         arr = arr.astype(float).reshape(-1)
     bad = np.isinf(arr) | (np.isnan(arr) if not allow_nan else False)
     if np.any(bad):
-        raise TaskError('invalid_state',
+        raise TaskError(Outcome.INVALID_STATE,
                         f'{what} has non-finite entries at {np.flatnonzero(bad).tolist()}')
     return arr
 
@@ -116,12 +117,12 @@ def _none_to_nan(values):
 def _seconds(value):
     """A horizon bound as a float (booleans, strings and huge integers are not seconds)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise TaskError('invalid_horizon', 'horizon needs numeric min and max (seconds), got '
-                        f'{_short(value)}')
+        raise TaskError(Outcome.INVALID_HORIZON, 'horizon needs numeric min and max '
+                        f'(seconds), got {_short(value)}')
     try:
         return float(value)
     except (OverflowError, TypeError, ValueError):
-        raise TaskError('invalid_horizon', f'horizon bound {_short(value)} is not a float')
+        raise TaskError(Outcome.INVALID_HORIZON, f'horizon bound {_short(value)} is not a float')
 
 
 MAX_START_PENETRATION = 1e-3   # m; a start deeper in the terrain than this is rejected
@@ -135,7 +136,7 @@ def _check_start_above_terrain(model, terrain, qpos, qvel):
     sd = np.asarray(dyn.contact_kinematics(model, terrain, q, v).sd)
     worst = int(np.argmin(sd))
     if sd[worst] < -MAX_START_PENETRATION:
-        raise TaskError('invalid_state',
+        raise TaskError(Outcome.INVALID_STATE,
                         f'the initial state puts contact {model.contact_names[worst]} '
                         f'{-1e3 * sd[worst]:.1f} mm below the terrain (at most '
                         f'{1e3 * MAX_START_PENETRATION:.0f} mm allowed); raise rootz by '
@@ -143,7 +144,7 @@ def _check_start_above_terrain(model, terrain, qpos, qvel):
 
 
 def make_task(model, *, terrain, initial_qpos, initial_qvel=None, goal_qpos=None,
-              goal_qvel=None, t_min=None, t_max=None, solver=None, name=''):
+              goal_qvel=None, t_min=None, t_max=None, name=''):
     """Build and validate a :class:`Task` for ``model`` (a ``RobotModel``).
 
     ``initial_qvel`` empty or None means zeros; ``goal_qvel`` empty or None means all free.
@@ -154,15 +155,15 @@ def make_task(model, *, terrain, initial_qpos, initial_qvel=None, goal_qpos=None
                 isinstance(terrain[k], (bool, np.bool_))
                 or not isinstance(terrain[k], numbers.Real))]
             if bad:
-                raise TaskError('unknown_terrain', f'terrain {bad[0]} must be a number, got '
+                raise TaskError(Outcome.UNKNOWN_TERRAIN, f'terrain {bad[0]} must be a number, got '
                                 f'{_short(terrain[bad[0]])}')
         try:
             terrain = terrain_from_dict(terrain if terrain is not None else {'type': 'flat'})
         except (ValueError, TypeError, KeyError) as exc:
-            raise TaskError('unknown_terrain', f'terrain: {exc}')
+            raise TaskError(Outcome.UNKNOWN_TERRAIN, f'terrain: {exc}')
     if not (np.isfinite(terrain.amplitude) and np.isfinite(terrain.wavelength)):
-        raise TaskError('unknown_terrain', f'terrain amplitude and wavelength must be finite, '
-                        f'got {terrain.amplitude!r}, {terrain.wavelength!r}')
+        raise TaskError(Outcome.UNKNOWN_TERRAIN, 'terrain amplitude and wavelength must be '
+                        f'finite, got {terrain.amplitude!r}, {terrain.wavelength!r}')
     nq, nv = model.nq_mj, model.nv_mj
     q0 = _vector(initial_qpos, nq, 'initial qpos', allow_nan=False)
     v0 = (np.zeros(nv) if _is_empty(initial_qvel)
@@ -177,14 +178,13 @@ def make_task(model, *, terrain, initial_qpos, initial_qvel=None, goal_qpos=None
                 continue
             lo, hi = model.joint_range[j]
             if not lo - 1e-9 <= q[adr] <= hi + 1e-9:
-                raise TaskError('goal_outside_limits',
+                raise TaskError(Outcome.GOAL_OUTSIDE_LIMITS,
                                 f'{what} position of joint {model.joint_names_hinge[j]} is '
                                 f'{q[adr]:.4g}, outside its range [{lo:.4g}, {hi:.4g}]')
     _check_start_above_terrain(model, terrain, q0, v0)
     t_min, t_max = _seconds(t_min), _seconds(t_max)
     if not (np.isfinite(t_min) and np.isfinite(t_max)) or t_min <= 0 or t_max < t_min:
-        raise TaskError('invalid_horizon',
+        raise TaskError(Outcome.INVALID_HORIZON,
                         f'horizon bounds must satisfy 0 < min <= max, got [{t_min}, {t_max}]')
     return Task(robot=model.name, terrain=terrain, initial_qpos=q0, initial_qvel=v0,
-                goal_qpos=qf, goal_qvel=vf, t_min=t_min, t_max=t_max,
-                solver=dict(solver or {}), name=name)
+                goal_qpos=qf, goal_qvel=vf, t_min=t_min, t_max=t_max, name=name)
