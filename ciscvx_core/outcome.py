@@ -1,4 +1,5 @@
-"""Every way a goal can end, as one enum (the core's counterpart of ``ciscvx_interfaces/ErrorCode``).
+"""Every way a goal can end, as one enum (the core's counterpart of
+``ciscvx_interfaces/ErrorCode``).
 
 Failures are values: the SCP loop, the pipeline, task validation and the rclpy-free scheduler all
 return an :class:`Outcome`; the ROS layer maps it to ``Plan.STATUS_*`` and ``ErrorCode`` in one
