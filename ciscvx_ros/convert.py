@@ -97,26 +97,10 @@ class OverrideError(ValueError):
     """A malformed ``solver_overrides`` list (empty or duplicate keys)."""
 
 
-def parse_scalar(text):
-    """A KeyValue value as a number when it reads as one (``'7'`` -> 7, ``'1e-5'`` -> 1e-05),
-    else the string itself, which the core parses as a YAML scalar. (PyYAML follows YAML 1.1,
-    where ``1e-5`` without a dot is a string, so numbers are parsed here first.)"""
-    s = str(text).strip()
-    try:
-        value = int(s)
-    except ValueError:
-        pass
-    else:   # an integer too large for a float reads as inf, which the core then rejects
-        return value if abs(value) < 2 ** 63 else float(s)
-    try:
-        return float(s)
-    except ValueError:
-        return text
-
-
 def overrides_dict(key_values):
-    """``{key: value}`` of ``diagnostic_msgs/KeyValue[]`` (see :func:`parse_scalar`). Empty or
-    repeated keys raise :class:`OverrideError`."""
+    """``{key: value text}`` of ``diagnostic_msgs/KeyValue[]``; the values stay text, which the
+    core parses by each setting's type (``ciscvx_core.config.parse_value``). Empty or repeated
+    keys raise :class:`OverrideError`."""
     out = {}
     for kv in key_values:
         key = kv.key.strip()
@@ -124,7 +108,7 @@ def overrides_dict(key_values):
             raise OverrideError('solver override with an empty key')
         if key in out:
             raise OverrideError(f'solver override {key!r} given more than once')
-        out[key] = parse_scalar(kv.value)
+        out[key] = kv.value
     return out
 
 

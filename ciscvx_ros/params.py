@@ -1,12 +1,11 @@
 """ROS parameter declarations shared by the nodes.
 
-The solver's typed defaults, ranges and descriptions live in the core
-(``ciscvx_core.config.SOLVER_SETTINGS`` / ``SolverSettings``); :func:`declare_solver_parameters`
-turns each of them into a ROS parameter ``solver.<name>`` with its range, so ``ros2 param
-describe`` shows the same facts the core validates.
+The solver's types, defaults, ranges and descriptions live in the core's one table
+(``ciscvx_core.config.SOLVER_SETTINGS``); :func:`declare_solver_parameters` turns each exported
+setting (every section but ``experimental``) into a ROS parameter ``solver.<name>``: an int or a
+double with its range, or a bool, so ``ros2 param describe`` shows the same facts the core
+validates.
 """
-import dataclasses
-
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 
@@ -39,22 +38,23 @@ def declare(node, name, default, description, **kwargs):
 
 
 def declare_solver_parameters(node):
-    """Declare ``solver.<name>`` for every ``SolverSettings`` field (defaults from the core)."""
-    from ciscvx_core.config import SOLVER_SETTINGS, SolverSettings
-    defaults = SolverSettings()
-    for field in dataclasses.fields(SolverSettings):
-        spec = SOLVER_SETTINGS[field.name]
-        default = getattr(defaults, field.name)
-        default = int(default) if spec.type is int else float(default)
-        declare(node, SOLVER_PREFIX + field.name, default,
-                f'{spec.description} [{spec.lo:g}, {spec.hi:g}]', lo=spec.lo, hi=spec.hi)
+    """Declare ``solver.<name>`` for every exported setting (type, default and range from the
+    core's table; bools as ``PARAMETER_BOOL``)."""
+    from ciscvx_core.config import EXPORTED_SETTINGS
+    for spec in EXPORTED_SETTINGS:
+        if spec.type is bool:
+            declare(node, SOLVER_PREFIX + spec.name, spec.default, spec.description)
+        else:
+            declare(node, SOLVER_PREFIX + spec.name, spec.default,
+                    f'{spec.description} {spec.range_text}', lo=spec.lo, hi=spec.hi)
 
 
 def solver_values(node, changed=None):
     """``{name: value}`` of the node's ``solver.*`` parameters, with ``changed`` (a list of
     ``rclpy.parameter.Parameter``) applied on top."""
-    from ciscvx_core.config import SOLVER_SETTINGS
-    values = {name: node.get_parameter(SOLVER_PREFIX + name).value for name in SOLVER_SETTINGS}
+    from ciscvx_core.config import EXPORTED_SETTINGS
+    values = {s.name: node.get_parameter(SOLVER_PREFIX + s.name).value
+              for s in EXPORTED_SETTINGS}
     for p in changed or ():
         if p.name.startswith(SOLVER_PREFIX):
             values[p.name[len(SOLVER_PREFIX):]] = p.value

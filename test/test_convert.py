@@ -61,8 +61,7 @@ def test_goal_to_task_dict_and_back():
     assert d['goal']['qvel'] is None                  # empty: all free
     assert math.isnan(d['goal']['qpos'][1]) and d['goal']['qpos'][0] == 0.2
     assert d['horizon'] == {'min': 0.5, 'max': 1.0}
-    assert d['solver'] == {'nodes': 7, 'friction': 0.8}
-    assert convert.parse_scalar('1e-5') == 1e-5 and convert.parse_scalar('abc') == 'abc'
+    assert d['solver'] == {'nodes': '7', 'friction': '0.8'}   # text: the core parses it
     g = _goal()
     g.terrain.type = 'sinusoid'
     g.terrain.amplitude, g.terrain.wavelength = 0.05, 1.5
@@ -78,6 +77,25 @@ def test_goal_to_task_dict_and_back():
     assert back['horizon'] == {'min': 0.4, 'max': 1.2}
     from ciscvx_core.config import SolverSettings
     assert SolverSettings.from_dict(back['solver']) == SolverSettings(nodes=9, eps_px=1e-5)
+
+
+def test_overrides_stay_text_and_the_core_parses_them_by_type():
+    from ciscvx_core.config import SolverSettings
+    g = _goal()
+    g.solver_overrides = [KeyValue(key='refine_modes', value='False'),
+                          KeyValue(key='eps_px', value='1e-4'),
+                          KeyValue(key='nodes', value='[' * 2000)]
+    d = convert.goal_to_task_dict(g)['solver']
+    assert d == {'refine_modes': 'False', 'eps_px': '1e-4', 'nodes': '[' * 2000}
+    with pytest.raises(ValueError, match='nodes must be an integer'):
+        SolverSettings.from_dict(d)
+    del d['nodes']
+    assert SolverSettings.from_dict(d) == SolverSettings(refine_modes=False, eps_px=1e-4)
+    # a task file's bools become 'true'/'false' overrides and come back as bools
+    task = {'robot': 'monopod', 'initial': {'qpos': [0.0, -0.08, 0.15, -0.3]},
+            'horizon': {'min': 0.4, 'max': 1.2}, 'solver': {'clamp_delta': False}}
+    back = convert.goal_to_task_dict(convert.goal_from_task_dict(task, 'demo'))['solver']
+    assert SolverSettings.from_dict(back).clamp_delta is False
 
 
 def test_malformed_overrides_are_reported():

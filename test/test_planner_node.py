@@ -13,6 +13,7 @@ from ciscvx_interfaces.msg import ErrorCode, GoalState, Plan
 from ciscvx_interfaces.srv import GetRobotInfo
 from diagnostic_msgs.msg import KeyValue
 from ciscvx_ros.action_client import SafeActionClient
+from rcl_interfaces.msg import ParameterType
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
@@ -145,10 +146,16 @@ def test_parameters_declared_with_ranges_and_validated(ros):
     from ciscvx_core.config import SOLVER_SETTINGS, SolverSettings
     planner = make_planner(ros)
     for name, spec in SOLVER_SETTINGS.items():
-        assert planner.has_parameter('solver.' + name)
+        assert planner.has_parameter('solver.' + name) == spec.exported
+        if not spec.exported:
+            continue
         desc = planner.describe_parameter('solver.' + name)
-        rng = desc.integer_range if spec.type is int else desc.floating_point_range
-        assert len(rng) == 1 and rng[0].from_value == spec.lo and rng[0].to_value == spec.hi
+        if spec.type is bool:
+            assert desc.type == ParameterType.PARAMETER_BOOL
+            assert not desc.integer_range and not desc.floating_point_range
+        else:
+            rng = desc.integer_range if spec.type is int else desc.floating_point_range
+            assert len(rng) == 1 and rng[0].from_value == spec.lo and rng[0].to_value == spec.hi
         assert desc.description
     assert planner.get_parameter('solver.nodes').value == 5
     assert planner.get_parameter('solver.w_px').value == SolverSettings().w_px
@@ -156,16 +163,20 @@ def test_parameters_declared_with_ranges_and_validated(ros):
                  'output_dir'):
         assert planner.has_parameter(name)
     assert planner.get_parameter('goal_policy').value == 'queue'
+    assert planner.get_parameter('solver.refine_modes').value is True
     bad = [Parameter('goal_policy', value='lifo'), Parameter('solver.nodes', value=1),
-           Parameter('solver.delta_min', value=2.0)]   # delta_min must stay below delta0 = 1
+           Parameter('solver.delta_min', value=2.0),   # delta_min must stay below delta0 = 1
+           Parameter('solver.refine_modes', value=0)]  # a bool parameter takes no integer
     for p in bad:
         res = planner.set_parameters([p])[0]
         assert not res.successful and res.reason, p.name
     assert planner.get_parameter('solver.nodes').value == 5
     ok = planner.set_parameters([Parameter('goal_policy', value='preempt'),
-                                 Parameter('solver.eps_px', value=1e-4)])
+                                 Parameter('solver.eps_px', value=1e-4),
+                                 Parameter('solver.clamp_delta', value=False)])
     assert all(r.successful for r in ok)
     assert planner.get_parameter('goal_policy').value == 'preempt'
+    assert planner._base_settings.clamp_delta is False and planner._base_settings.eps_px == 1e-4
 
 
 def test_action_goal_feedback_result_and_late_subscriber(ros, client_factory):

@@ -286,6 +286,7 @@ def _bad_override(draw, spec):
     from ciscvx_core.config import SOLVER_SETTINGS
     names = sorted(SOLVER_SETTINGS)
     ints = [n for n in names if SOLVER_SETTINGS[n].type is int]
+    numbers = [n for n in names if SOLVER_SETTINGS[n].type is not bool]
     kind = draw(st.sampled_from(['unknown', 'blank', 'duplicate', 'range', 'text', 'fraction',
                                  'nonfinite', 'huge', 'delta']))
     if kind == 'unknown':
@@ -296,7 +297,7 @@ def _bad_override(draw, spec):
     elif kind == 'duplicate':
         kv = [('nodes', '5'), (' nodes', '5')]
     elif kind == 'range':
-        name = draw(st.sampled_from(names))
+        name = draw(st.sampled_from(numbers))
         spec_ = SOLVER_SETTINGS[name]
         if spec_.type is int:
             value = draw(st.one_of(st.integers(int(spec_.hi) + 1, int(spec_.hi) + 10 ** 9),
@@ -307,7 +308,8 @@ def _bad_override(draw, spec):
         kv = [(name, repr(value))]
     elif kind == 'text':
         kv = [(draw(st.sampled_from(names)),
-               draw(st.text('abcdefghijklmnopqrstuvwxyz', min_size=1, max_size=12)))]
+               draw(st.text('abcdefghijklmnopqrstuvwxyz', min_size=1, max_size=12).filter(
+                   lambda s: s not in ('true', 'false'))))]
     elif kind == 'fraction':
         kv = [(draw(st.sampled_from(ints)), repr(draw(st.integers(1, 50)) + 0.5))]
     elif kind == 'nonfinite':

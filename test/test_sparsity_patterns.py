@@ -24,7 +24,7 @@ SAMPLES = 3
 # averaging makes psi's S column structurally zero.
 CASES = [('monopod', 'flat', {}), ('monopod', 'sinusoid', {}), ('biped', 'flat', {}),
          ('biped', 'sinusoid', {}),
-         ('monopod', 'flat', dict(restitution=0.5, complementarity_average=0)),
+         ('monopod', 'flat', dict(restitution=0.5, complementarity_average=False)),
          ('monopod', 'sinusoid', dict(complementarity_endpoints=1)),
          ('biped', 'flat', dict(complementarity_endpoints=1)),
          ('biped', 'sinusoid', dict(complementarity_endpoints=2)),

@@ -30,7 +30,6 @@ class SubproblemSettings:
         equilibrate_enable: Clarabel's Ruiz equilibration.
         direct_solve_method: 'qdldl' (default; 'faer' was 5-10 % slower here).
         max_threads: 0 = Clarabel's default.
-        normalize_hard_rows: row-normalize hard linear rows once at set-up (Sec. VI).
         check_pattern: on every update, verify that no Jacobian of a term with a sparsity
             pattern (``Term(cols, pattern)``) has a nonzero outside it (``ValueError`` naming
             group, term, instance, row and column). Not a Clarabel setting; cheap (one
@@ -51,7 +50,6 @@ class SubproblemSettings:
     equilibrate_enable: bool = True
     direct_solve_method: str = 'qdldl'
     max_threads: int = 0
-    normalize_hard_rows: bool = True
     check_pattern: bool = True
 
     def __post_init__(self):
