@@ -175,6 +175,23 @@ def test_a_task_file_and_its_goal_give_the_same_task():
         convert.goal_from_task_file(os.path.join(REPO, 'no_such_task.yaml'))
 
 
+def test_overrides_stay_text_and_the_core_parses_them_by_type():
+    from ciscvx_core.config import SolverSettings
+    kvs = [KeyValue(key='refine_modes', value='False'), KeyValue(key='eps_px', value='1e-4'),
+           KeyValue(key='nodes', value='[' * 2000)]
+    d = convert.overrides_from_msg(kvs)
+    assert d == {'refine_modes': 'False', 'eps_px': '1e-4', 'nodes': '[' * 2000}
+    with pytest.raises(ValueError, match='nodes must be an integer'):
+        SolverSettings.from_dict(d)
+    del d['nodes']
+    assert SolverSettings.from_dict(d) == SolverSettings(refine_modes=False, eps_px=1e-4)
+    # a task file's bools become 'true'/'false' overrides and come back as bools
+    task = {'robot': 'monopod', 'initial': {'qpos': [0.0, -0.08, 0.15, -0.3]},
+            'horizon': {'min': 0.4, 'max': 1.2}, 'solver': {'clamp_delta': False}}
+    goal = convert.goal_from_task_file(task, 'demo')
+    assert convert.task_from_goal(goal, _model)[1].clamp_delta is False
+
+
 # ------------------------------------------------------------------------------------------------
 # plans
 # ------------------------------------------------------------------------------------------------
