@@ -186,7 +186,7 @@ def test_overrides_stay_text_and_the_core_parses_them_by_type():
     del d['nodes']
     assert SolverSettings.from_dict(d) == SolverSettings(refine_modes=False, eps_px=1e-4)
     # a task file's bools become 'true'/'false' overrides and come back as bools
-    task = {'robot': 'monopod', 'initial': {'qpos': [0.0, -0.08, 0.15, -0.3]},
+    task = {'robot': 'monopod', 'initial': {'qpos': [0.0, 0.2, 0.15, -0.3]},
             'horizon': {'min': 0.4, 'max': 1.2}, 'solver': {'clamp_delta': False}}
     goal = convert.goal_from_task_file(task, 'demo')
     assert convert.task_from_goal(goal, _model)[1].clamp_delta is False
