@@ -8,5 +8,5 @@ planner:
     robots: [monopod, biped]          # compiled at start (JAX persistent cache makes it fast)
     preload_terrains: [flat, sinusoid]
     goal_policy: queue                # reject | queue | preempt
-    time_limit_s: 300.0               # per goal; 0 = none
+    solver.time_limit_s: 300.0        # per goal, s (a goal may only lower it); 0 = none
     result_timeout_s: 3600.0          # keep results of finished goals an hour

@@ -43,7 +43,7 @@ Q0 = []      # the monopod's standing pose (from the core, in main)
 def planner_args(policy, result_timeout, queue_size):
     args = ['-p', 'robots:=[monopod]', '-p', 'preload_terrains:=[flat]',
             '-p', f'goal_policy:={policy}', '-p', f'result_timeout_s:={float(result_timeout)}',
-            '-p', f'queue_size:={int(queue_size)}', '-p', 'time_limit_s:=30.0']
+            '-p', f'queue_size:={int(queue_size)}', '-p', 'solver.time_limit_s:=30.0']
     for k, v in SOLVER.items():
         args += ['-p', f'solver.{k}:={v}']
     return args
@@ -62,7 +62,7 @@ class InProcessPlanner:
                      Parameter('goal_policy', value=policy),
                      Parameter('result_timeout_s', value=float(result_timeout)),
                      Parameter('queue_size', value=int(queue_size)),
-                     Parameter('time_limit_s', value=30.0)]
+                     Parameter('solver.time_limit_s', value=30.0)]
         overrides += [Parameter('solver.' + k, value=v) for k, v in SOLVER.items()]
         self.node = PlannerNode(context=self.context, parameter_overrides=overrides)
         self.executor = MultiThreadedExecutor(num_threads=int(queue_size) + 4,
@@ -78,7 +78,7 @@ class InProcessPlanner:
             self.executor.spin_once(timeout_sec=0.05)
 
     def alive(self):
-        return self._thread.is_alive() and self.node._worker.is_alive()
+        return self._thread.is_alive() and self.node.scheduler.alive
 
     def close(self):
         self._stop = True

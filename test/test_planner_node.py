@@ -152,9 +152,9 @@ def test_parameters_declared_with_ranges_and_validated(ros):
         assert desc.description
     assert planner.get_parameter('solver.nodes').value == 5
     assert planner.get_parameter('solver.w_px').value == SolverSettings().w_px
-    for name in ('robots', 'goal_policy', 'time_limit_s', 'result_timeout_s', 'queue_size',
-                 'output_dir'):
+    for name in ('robots', 'goal_policy', 'result_timeout_s', 'queue_size', 'output_dir'):
         assert planner.has_parameter(name)
+    assert not planner.has_parameter('time_limit_s')     # the cap is solver.time_limit_s
     assert planner.get_parameter('goal_policy').value == 'queue'
     bad = [Parameter('goal_policy', value='lifo'), Parameter('solver.nodes', value=1),
            Parameter('solver.delta_min', value=2.0)]   # delta_min must stay below delta0 = 1
@@ -196,13 +196,15 @@ def test_action_goal_feedback_result_and_late_subscriber(ros, client_factory):
     assert list(trajs[-1].joint_names) == list(plan.joint_trajectory.joint_names)
 
 
-def test_loose_tolerances_converge_to_a_valid_plan(ros, client_factory):
+def test_loose_tolerances_pass_as_converged_and_valid(ros, client_factory):
     make_planner(ros)
     client = client_factory()
     r = client.wait_result(client.send(goal_msg('loose', **LOOSE))).result
     check_plan_consistent(r.plan)
-    # With these tolerances the SCP loop meets its stopping rule within 40 iterations; the plan
-    # is valid exactly when the core says converged (checked above), and here it does.
+    # LOOSE has 1 m penetration (and 1e3 defect) tolerances: this checks the bookkeeping of a
+    # converged goal (status, valid, error code, verification), not the quality of the plan.
+    # The SCP loop meets its stopping rule within 40 iterations; the plan is valid exactly when
+    # the core says converged (checked above), and here it does.
     assert r.plan.status_text == 'converged', r.plan.message
     assert r.plan.valid and r.error_code.value == ErrorCode.NONE
     assert r.plan.verification.passed
@@ -283,6 +285,15 @@ def test_robot_info_service(ros, client_factory):
     assert info.torque_max[0] == pytest.approx(100.0)
 
 
+def test_robot_info_is_built_from_the_robot_model_alone():
+    from ciscvx_core.pipeline import robot_model
+    from ciscvx_ros.planner.robot_info import robot_info
+    info = robot_info(robot_model('monopod'))
+    assert info.success and list(info.joint_names) == ['rootx', 'rootz', 'rooty', 'knee']
+    assert list(info.joint_range_max[:3]) == [math.inf] * 3 and info.joint_range_max[3] > 0
+    assert len(info.torque_min) == len(info.actuator_names) == 1
+
+
 def wait_feedback(ros, out, n=1, timeout=60.0):
     assert ros.wait_for(lambda: len(out['feedback']) >= n, timeout), 'no feedback'
 
@@ -316,8 +327,8 @@ def test_cancel_mid_solve_and_service_answers_during_solve(ros, client_factory):
     assert r2.plan.request_id == 'after-cancel' and r2.error_code.value != ErrorCode.CANCELED
 
 
-def test_time_limit_gives_timeout_with_best_iterate(ros, client_factory):
-    make_planner(ros, time_limit_s=0.5)
+def test_solver_time_limit_caps_the_goal_and_gives_timeout(ros, client_factory):
+    make_planner(ros, **{'solver.time_limit_s': 0.5})     # the goal asks for 60 s: capped
     client = client_factory()
     t0 = time.monotonic()
     r = client.wait_result(client.send(goal_msg('timed', **LONG))).result
@@ -463,7 +474,7 @@ def test_close_during_a_solve_still_answers_every_goal(ros, client_factory):
     running = client.send(goal_msg('running', **LONG))
     wait_feedback(ros, running)
     queued = client.send(goal_msg('queued'))
-    assert ros.wait_for(lambda: len(planner._queue) == 1, 10.0)   # accepted and waiting
+    assert ros.wait_for(lambda: len(planner.scheduler.queued) == 1, 10.0)   # waiting
     t0 = time.monotonic()
     planner.close()
     assert time.monotonic() - t0 < 10.0
@@ -473,7 +484,7 @@ def test_close_during_a_solve_still_answers_every_goal(ros, client_factory):
         assert res.status == 6     # aborted: nobody asked for the cancel
     # after close, new goals are answered (not queued forever)
     late = client.wait_result(client.send(goal_msg('late')), 10.0).result
-    assert late.error_code.value == ErrorCode.UNKNOWN and 'shutting down' in late.error_msg
+    assert late.error_code.value == ErrorCode.CANCELED and 'shutting down' in late.error_msg
 
 
 def test_burst_of_queued_goals_leaves_the_executor_free(ros, client_factory):
@@ -485,7 +496,7 @@ def test_burst_of_queued_goals_leaves_the_executor_free(ros, client_factory):
     running = c1.send(goal_msg('running', **LONG))
     wait_feedback(ros, running)
     burst = [(c1 if k % 2 else c2).send(goal_msg(f'burst-{k}')) for k in range(7)]
-    assert ros.wait_for(lambda: len(planner._queue) == 7, 10.0)
+    assert ros.wait_for(lambda: len(planner.scheduler.queued) == 7, 10.0)
     t0 = time.monotonic()
     assert c2.robot_info(timeout=2.0).success and time.monotonic() - t0 < 2.0
     assert ros.wait_for(lambda: all(b['handle'].status == GoalStatus.STATUS_ACCEPTED

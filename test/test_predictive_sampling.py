@@ -8,7 +8,8 @@ import pytest
 
 from ciscvx_core.experiments import cheetah_env as ce
 from ciscvx_core.experiments import half_cheetah as hc
-from ciscvx_core.experiments import predictive_sampling as ps
+from ciscvx_core.control import predictive_sampling as ps
+from ciscvx_core.plan import Plan
 from ciscvx_core.robots import load_robot
 
 GEAR = np.array([120.0, 90.0, 60.0, 120.0, 60.0, 30.0])
@@ -200,9 +201,16 @@ def test_warm_start_reference_from_an_env_rollout():
 def test_plan_reference_is_right_continuous_at_impacts():
     t = np.array([0.0, 0.5, 0.5, 1.0])            # an impact node at 0.5: pre, then post
     q = np.array([[0.0], [1.0], [5.0], [6.0]])
-    ref = ps.PlanReference(t, q, q, q, q)
+    ref = ps.PlanReference.from_arrays(dict(t=t, qpos=q, qvel=q, ctrl=q, tau=q))
     at = ref.at([0.25, 0.5, 0.75, 1.0, 3.0])['qpos'][:, 0]
     np.testing.assert_allclose(at, [0.5, 5.0, 5.5, 6.0, 6.0])
+    # a view over the core Plan's one interpolation (times relative to the plan's start)
+    late = ps.PlanReference(ps.plan_from_trajectory(t + 2.0, q, q, q, q))
+    times = [0.25, 0.5, 0.75]
+    np.testing.assert_allclose(late.at(times)['qpos'], ref.at(times)['qpos'], atol=1e-12)
+    assert isinstance(ref.plan, Plan) and ref.duration == 1.0
+    with pytest.raises(ValueError, match='non-decreasing'):
+        ps.plan_from_trajectory(t[::-1], q, q, q, q)
 
 
 def test_tracking_stays_close_and_beats_open_loop(q0):

@@ -108,15 +108,15 @@ class RecordingPlanner:
                     return err
 
                 def _on_cancel(self, goal_handle):
-                    running = self._running
+                    running = self.scheduler.running
                     self.cancels.append((time.monotonic(),
                                          running.request_id if running else None,
                                          running.iteration if running else None))
                     return super()._on_cancel(goal_handle)
 
-                def _run(self, job):
+                def _solve(self, job):
                     try:
-                        return super()._run(job)
+                        return super()._solve(job)
                     finally:
                         self.finished[job.request_id] = time.monotonic()
             cls._cls = _Recording
@@ -392,7 +392,7 @@ def test_malformed_goals_get_error_codes_and_leave_node_and_memory_intact(ros, c
     check()
     assert len(sent) >= 10
     time.sleep(0.3)
-    assert planner.solves == 0 and planner.submitted == [] and not planner._queue
+    assert planner.solves == 0 and planner.submitted == [] and not planner.scheduler.queued
     assert planner._jobs == {} and planner._base_settings is base     # nothing changed
     assert plans == [], 'a rejected goal must not publish a plan'
     assert client.robot_info().success
@@ -418,7 +418,7 @@ def test_malformed_goals_get_error_codes_and_leave_node_and_memory_intact(ros, c
     # and the node still solves
     r = client.wait_result(client.send(goal_msg('after-malformed', **QUICK)), 60.0).result
     assert r.plan.request_id == 'after-malformed' and r.error_code.value not in VALIDATION_CODES
-    assert planner.solves == 1 and planner._worker.is_alive()
+    assert planner.solves == 1 and planner.scheduler.alive
 
 
 # ------------------------------------------------------------------------------------------------
@@ -880,7 +880,7 @@ def test_exception_inside_the_solve_is_answered_and_node_keeps_serving(ros, clie
     assert r.error_code.value == ErrorCode.UNKNOWN and 'injected bug' in r.error_msg
     check_readable(r.error_msg)
     assert r.plan.status == Plan.STATUS_NUMERICAL_ERROR and not r.plan.valid
-    assert planner._worker.is_alive()
+    assert planner.scheduler.alive
     monkeypatch.undo()
     r2 = client.wait_result(client.send(goal_msg('after-bug', **QUICK)), 60.0).result
     assert r2.plan.request_id == 'after-bug' and r2.error_code.value != ErrorCode.UNKNOWN

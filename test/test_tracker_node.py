@@ -210,18 +210,50 @@ def test_render_failure_never_kills_the_tracker(ros, tmp_path):
         assert len(os.listdir(s['frames_dir'])) >= s['frames']
 
 
+def standing_core_plan(duration=0.2, n=21):
+    """:func:`standing_plan` as a core Plan (what the ROS-free replay reads)."""
+    from ciscvx_core.control.predictive_sampling import plan_from_trajectory
+    from ciscvx_core.pipeline import robot_model
+    model = robot_model('monopod')
+    qpos = np.tile(model.default_qpos, (n, 1))
+    zeros = np.zeros((n, 1))
+    return plan_from_trajectory(np.linspace(0.0, duration, n), qpos, np.zeros((n, 4)), zeros,
+                                zeros).replace(robot='monopod', mjcf_path=model.mjcf_path,
+                                               joint_names=tuple(model.joint_names),
+                                               actuator_names=('knee',),
+                                               contact_names=('foot',))
+
+
+def test_core_replay_of_a_core_plan_checks_it_against_the_mjcf():
+    import mujoco
+    from ciscvx_core.control import ReplayError, ReplaySim, resolve_mjcf
+    plan = standing_core_plan(duration=0.1)
+    model = mujoco.MjModel.from_xml_path(resolve_mjcf(plan.mjcf_path, plan.robot))
+    sim = ReplaySim(model, plan.replace(tau=None), mode='pd')   # tau from ctrl and the gear
+    while not sim.done():
+        assert sim.step() is None
+    assert sim.data.time == pytest.approx(0.1) and sim.contacts() == [True]
+    assert sim.errors()['root_position'] < 0.05 and sim.planned_torque_cost() == 0.0
+    assert set(sim.final_offset()) == {'x', 'z', 'pitch'}
+    with pytest.raises(ReplayError, match='joint names'):
+        ReplaySim(model, plan.replace(joint_names=('a', 'b', 'c', 'd')))
+    with pytest.raises(ReplayError, match='ctrl has shape'):
+        ReplaySim(model, plan.replace(ctrl=np.zeros((3, 1))))
+    with pytest.raises(ReplayError, match='MJCF'):
+        resolve_mjcf('/nonexistent.xml', 'hexapod')
+
+
 RENDER_SCRIPT = r'''
 import os, sys
 os.environ['MUJOCO_GL'] = 'egl'
 import numpy as np
-from ciscvx_ros.tracker import FrameRecorder, ReplaySim, resolve_mjcf
-from ciscvx_ros import convert
+from ciscvx_core.control import FrameRecorder, ReplaySim, resolve_mjcf
 import mujoco
 sys.path.insert(0, 'test')
-from test_tracker_node import standing_plan
-arrays = convert.plan_to_arrays(standing_plan('r', duration=0.25))
-model = mujoco.MjModel.from_xml_path(resolve_mjcf(arrays))
-sim = ReplaySim(model, arrays)
+from test_tracker_node import standing_core_plan
+plan = standing_core_plan(duration=0.25)
+model = mujoco.MjModel.from_xml_path(resolve_mjcf(plan.mjcf_path, plan.robot))
+sim = ReplaySim(model, plan)
 warnings = []
 rec = FrameRecorder(model, sys.argv[1], 320, 240, every=25, fps=20, warn=warnings.append)
 rec.capture(sim.data, 0)

@@ -14,7 +14,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from .predictive_sampling import get_state
+from ..control.predictive_sampling import get_state
 
 ENV_ID = 'HalfCheetah-v5'
 FEET = ('bfoot', 'ffoot')
@@ -96,7 +96,7 @@ class BaselineWeights:
 
 
 class BaselineObjective:
-    """Cost of a :class:`~.predictive_sampling.Rollouts` batch under :class:`BaselineWeights`
+    """Cost of a ``control.predictive_sampling.Rollouts`` batch under :class:`BaselineWeights`
     (needs :func:`planning_model`'s sensors when ``gait != 0``)."""
 
     def __init__(self, model, weights=BaselineWeights()):

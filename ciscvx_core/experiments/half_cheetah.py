@@ -33,8 +33,8 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import cheetah_env as ce  # noqa: E402
-from .predictive_sampling import (PlanReference, PlanTracker,  # noqa: E402
-                                  PredictiveSampler, SamplerConfig)
+from ..control.predictive_sampling import (PlanReference, PlanTracker,  # noqa: E402
+                                           PredictiveSampler, SamplerConfig)
 
 DURATION_S = 3.2
 FRAME_SKIP = 5                                   # HalfCheetah-v5

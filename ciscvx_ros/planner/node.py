@@ -1,26 +1,25 @@
-"""The ``planner`` node: CI-SCvx trajectories on request.
+"""The ``planner`` node: the ROS adapter of the solve.
 
 Inputs: the action ``~/plan_trajectory`` (PlanTrajectory) and the topic ``~/goal`` (GoalState);
-both go through the same path: validation (``GoalState`` -> ``Task`` + ``SolverSettings``, a
-named ``ErrorCode`` when it fails), the goal policy, one solve on the worker thread, and the
-outputs ``~/plan`` (Plan) and ``~/joint_trajectory`` (JointTrajectory), transient local.
+both go the same way: validation (``GoalState`` -> ``Task`` + ``SolverSettings``, a named
+``ErrorCode`` when it fails), the :class:`~.scheduler.Scheduler` (goal policy, queue, one worker
+thread), one solve, and the outputs ``~/plan`` (Plan) and ``~/joint_trajectory``
+(JointTrajectory), transient local. The service ``~/get_robot_info`` answers from
+:func:`~.robot_info.robot_info`.
 
-Threading: exactly one worker thread runs solves, one at a time, from a FIFO of jobs. Executor
-callbacks never solve. The topic callback validates and enqueues. For the action, the
-accepted-goal callback validates and enqueues; the goal stays ACCEPTED (and occupies no executor
-thread) while it waits; the worker starts its execution (``goal_handle.execute()``) when it takes
-the job, and the execute callback then waits on the job's event on one executor thread and sets
-the terminal state. A goal that is rejected, canceled or preempted before it runs is executed at
-once with its result ready.
-Cancel, preemption and node shutdown reach a running solve through the core's ``should_stop``
-hook, polled between SCP iterations; the per-goal time limit is the core's own
-``time_limit_s`` (the smaller of the planner's ``time_limit_s`` and ``solver.time_limit_s``).
+Threading: executor callbacks never solve. For the action, the accepted-goal callback validates
+and submits; the goal stays ACCEPTED (and occupies no executor thread) while it waits; the
+scheduler's ``on_start`` starts its execution (``goal_handle.execute()``), and the execute
+callback waits for the job's answer on one executor thread and sets the terminal state. A goal
+that ends before it runs (rejected, canceled, preempted, shut down) is executed at once with its
+result ready. Cancel, preemption and shutdown reach a running solve through the core's
+``should_stop`` hook, polled between SCP iterations; the per-goal time limit is the core's own
+``time_limit_s``: ``solver.time_limit_s`` caps every goal, and a goal's override may only lower it
+(:func:`~.scheduler.capped_time_limit`).
 """
-import collections
 import itertools
 import math
 import os
-import sys
 import threading
 import time
 import traceback
@@ -35,37 +34,50 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
-from . import convert, params, qos
-from .spin import spin_node
+from ciscvx_core.io.paths import safe_name
+from ciscvx_core.outcome import Outcome
 
-GOAL_POLICIES = ('reject', 'queue', 'preempt')
+from .. import convert, params, qos
+from ..spin import spin_node
+from .robot_info import robot_info
+from .scheduler import GOAL_POLICIES, Job, Scheduler, capped_time_limit
+
+# LEAD: replace by convert's one Outcome -> (Plan.STATUS_*, ErrorCode) mapping when merging.
+#: How a goal that the scheduler ended without a solve is answered.
+SCHEDULE_ANSWERS = {
+    Outcome.BUSY: (Plan.STATUS_INVALID_GOAL, ErrorCode.BUSY),
+    Outcome.PREEMPTED: (Plan.STATUS_CANCELED, ErrorCode.PREEMPTED),
+    Outcome.CANCELED: (Plan.STATUS_CANCELED, ErrorCode.CANCELED),
+    Outcome.SHUTDOWN: (Plan.STATUS_CANCELED, ErrorCode.CANCELED),
+    Outcome.INTERNAL_ERROR: (Plan.STATUS_NUMERICAL_ERROR, ErrorCode.UNKNOWN),
+}
 
 
 def output_folder(output_dir, request_id):
     """Where the planner writes the files of ``request_id`` under ``output_dir``."""
-    safe = ''.join(c if c.isalnum() or c in '-_.' else '_' for c in request_id) or 'goal'
-    return os.path.join(output_dir, safe)
+    return os.path.join(output_dir, safe_name(request_id, 'goal'))
 
 
-class Job:
-    """One goal on its way through the planner (validated, queued, running, finished)."""
+class GoalJob(Job):
+    """A scheduler job that carries one goal (validated, then queued, running, answered)."""
 
     _ids = itertools.count(1)
 
     def __init__(self, goal, source, goal_handle=None):
+        super().__init__(goal.request_id or f'{source}-{next(GoalJob._ids)}')
         self.goal = goal
         self.source = source                 # 'action' | 'topic'
         self.goal_handle = goal_handle
-        self.request_id = goal.request_id or f'{source}-{next(Job._ids)}'
         self.task = self.settings = self.model = None
-        self.preempted = False               # stopped by a newer goal (policy preempt)
-        self.aborted = False                 # stopped by node shutdown
         self.released = False                # goal_handle.execute() called
-        self.canceled_in_queue = False
         self.iteration = 0                   # last SCP iteration reported by the running solve
-        self.done = threading.Event()
-        self.result = None                   # PlanTrajectory.Result
+        self.answer = None                   # PlanTrajectory.Result
+        self.answered = threading.Event()
         self.received = time.monotonic()
+
+    @property
+    def request_id(self):
+        return self.name
 
     def cancel_requested(self):
         gh = self.goal_handle
@@ -75,7 +87,7 @@ class Job:
             return True
 
     def should_stop(self):
-        return self.preempted or self.aborted or self.cancel_requested()
+        return super().should_stop() or self.cancel_requested()
 
 
 class PlannerNode(Node):
@@ -84,19 +96,15 @@ class PlannerNode(Node):
     def __init__(self, node_name='planner', **kwargs):
         super().__init__(node_name, **kwargs)
         t_start = time.perf_counter()
-        self._cond = threading.Condition()   # guards the queue, the running job, settings
+        self._lock = threading.Lock()        # guards the settings and the goal table
         self._declare_parameters()
         self._base_settings = params.solver_settings(self)   # raises on inconsistent files
         self._check_static()
         self.add_on_set_parameters_callback(self._on_set_parameters)
-
-        self._queue = collections.deque()
-        self._running = None
-        self._closing = False
         self._inflight = 0                   # execute callbacks currently inside
-        self._jobs = {}                      # goal id (bytes) -> Job, until its execute runs
+        self._inflight_cond = threading.Condition(self._lock)
+        self._jobs = {}                      # goal id (bytes) -> job, until its execute runs
         self.solves = 0                      # finished solves (tests, diagnostics)
-
         self._preload()
 
         group = ReentrantCallbackGroup()
@@ -113,13 +121,14 @@ class PlannerNode(Node):
             goal_callback=self._on_goal_request, cancel_callback=self._on_cancel,
             handle_accepted_callback=self._on_accepted,
             callback_group=MutuallyExclusiveCallbackGroup(),
-            result_timeout=int(math.ceil(self.get_parameter('result_timeout_s').value)))
-        self._worker = threading.Thread(target=self._work, name='planner-solve', daemon=True)
-        self._worker.start()
+            result_timeout=int(math.ceil(self._param('result_timeout_s'))))
+        self.scheduler = Scheduler(self._solve, self._param('goal_policy'),
+                                   self._param('queue_size'), on_start=self._release,
+                                   on_done=self._on_job_done, log=self.get_logger().error)
         self.get_logger().info(
             f'planner ready in {time.perf_counter() - t_start:.1f} s '
             f'(robots {", ".join(self._robots) or "none"} preloaded; goal policy '
-            f'{self.get_parameter("goal_policy").value})')
+            f'{self._param("goal_policy")})')
 
     # -------------------------------------------------------------------------------- parameters
     def _declare_parameters(self):
@@ -134,8 +143,6 @@ class PlannerNode(Node):
                        'what a goal that arrives during a solve gets', choices=GOAL_POLICIES)
         params.declare(self, 'queue_size', 8, 'most goals waiting behind the running one '
                        '(policy queue); more are answered BUSY', lo=1, hi=1000)
-        params.declare(self, 'time_limit_s', 0.0, 'wall-clock limit of each solve, s (0 = none); '
-                       'the smaller of this and solver.time_limit_s applies', lo=0.0, hi=1e6)
         params.declare(self, 'result_timeout_s', 3600.0, 'how long the action server keeps a '
                        'finished goal\'s result, s (longer than the longest solve)', lo=1.0,
                        hi=1e7, read_only=True)
@@ -156,7 +163,7 @@ class PlannerNode(Node):
         bad = [t for t in self._terrains if t not in ('flat', 'sinusoid')]
         if bad:
             raise ValueError(f'parameter preload_terrains: unknown terrain(s) {", ".join(bad)}')
-        policy = self.get_parameter('goal_policy').value
+        policy = self._param('goal_policy')
         if policy not in GOAL_POLICIES:
             raise ValueError(f'parameter goal_policy must be one of {", ".join(GOAL_POLICIES)}, '
                              f'got {policy!r}')
@@ -170,19 +177,25 @@ class PlannerNode(Node):
             return []
 
     def _on_set_parameters(self, changed):
-        for p in changed:
-            if p.name == 'goal_policy' and p.value not in GOAL_POLICIES:
-                return SetParametersResult(
-                    successful=False,
-                    reason=f'goal_policy must be one of {", ".join(GOAL_POLICIES)}, got '
-                           f'{p.value!r}')
-        if any(p.name.startswith(params.SOLVER_PREFIX) for p in changed):
+        new = {p.name: p.value for p in changed}
+        if new.get('goal_policy', GOAL_POLICIES[0]) not in GOAL_POLICIES:
+            return SetParametersResult(
+                successful=False, reason=f'goal_policy must be one of {", ".join(GOAL_POLICIES)}'
+                f', got {new["goal_policy"]!r}')
+        settings = None
+        if any(name.startswith(params.SOLVER_PREFIX) for name in new):
             try:
                 settings = params.solver_settings(self, changed)
             except (ValueError, TypeError) as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
-            with self._cond:
+        if settings is not None:
+            with self._lock:
                 self._base_settings = settings
+        if hasattr(self, 'scheduler'):
+            try:
+                self.scheduler.configure(new.get('goal_policy'), new.get('queue_size'))
+            except (ValueError, TypeError) as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def _param(self, name):
@@ -208,10 +221,10 @@ class PlannerNode(Node):
         from ciscvx_core.pipeline import robot_model
         from ciscvx_core.transcription.task import TaskError
         try:
-            d = convert.goal_to_task_dict(job.goal)
-            with self._cond:
+            with self._lock:
                 base = self._base_settings
-            task, settings, model = task_from_dict(d, robot_model, base)
+            task, settings, model = task_from_dict(convert.goal_to_task_dict(job.goal),
+                                                   robot_model, base)
         except convert.OverrideError as exc:
             return ErrorCode.INVALID_SOLVER_OVERRIDE, convert.short(exc)
         except TaskError as exc:
@@ -222,42 +235,45 @@ class PlannerNode(Node):
             self.get_logger().error(f'{convert.short(job.request_id, 80)}: validation raised '
                                     f'{exc!r}\n{traceback.format_exc()}')
             return ErrorCode.UNKNOWN, convert.short(f'cannot validate the goal: {exc!r}')
-        limit = float(self._param('time_limit_s'))
-        if limit > 0 and (settings.time_limit_s == 0 or limit < settings.time_limit_s):
-            settings = settings.replace(time_limit_s=limit)
-        job.task, job.settings, job.model = task, settings, model
+        limit = capped_time_limit(base.time_limit_s, settings.time_limit_s)
+        job.task, job.settings, job.model = task, settings.replace(time_limit_s=limit), model
         return None
 
-    # -------------------------------------------------------------------------------- scheduling
+    # -------------------------------------------------------------------------------- answers
     def _submit(self, job):
-        """Apply the goal policy; returns None when queued, else (ErrorCode, message)."""
-        policy = self._param('goal_policy')
-        with self._cond:
-            if self._closing:
-                return ErrorCode.UNKNOWN, 'planner is shutting down'
-            busy = self._running is not None or bool(self._queue)
-            if policy == 'reject' and busy:
-                running = self._running.request_id if self._running else self._queue[0].request_id
-                return ErrorCode.BUSY, f'planner busy with {running} (goal policy reject)'
-            if policy == 'preempt':
-                for old in self._queue:
-                    old.preempted = True
-                    self._finish_unsolved(old, ErrorCode.PREEMPTED,
-                                          f'preempted by {job.request_id} before it started')
-                    self._release(old)
-                self._queue.clear()
-                if self._running is not None:
-                    self._running.preempted = True
-            elif len(self._queue) >= int(self._param('queue_size')):
-                return ErrorCode.BUSY, f'queue full ({len(self._queue)} goals waiting)'
-            self._queue.append(job)
-            self._cond.notify_all()
+        """Validate and hand ``job`` to the scheduler; None when it waits for the worker, else
+        (ErrorCode, message) of its answer."""
+        err = self._validate(job)
+        if err is not None:
+            self._answer(job, self._unsolved(job, *err, Plan.STATUS_INVALID_GOAL))
+            return err
+        if self.scheduler.submit(job) is not None:
+            return job.answer.error_code.value, job.answer.error_msg
         return None
+
+    def _unsolved(self, job, code, message, plan_status):
+        plan = convert.empty_plan(job.request_id, plan_status, code, message, job.goal.robot,
+                                  self.get_clock().now().to_msg())
+        return PlanTrajectory.Result(error_code=ErrorCode(value=code), error_msg=message,
+                                     planning_time_s=time.monotonic() - job.received, plan=plan)
+
+    def _on_job_done(self, job):
+        """Scheduler callback: answer a job that ended (solved, or with an Outcome)."""
+        if job.outcome is None:
+            self._answer(job, job.result)
+            return
+        plan_status, code = SCHEDULE_ANSWERS[job.outcome]   # INTERNAL_ERROR: logged there
+        self._answer(job, self._unsolved(job, code, convert.short(job.message), plan_status))
+
+    def _answer(self, job, result):
+        job.answer = result
+        job.answered.set()
+        self._release(job)
 
     def _release(self, job):
         """Start the action execution of ``job`` (once); its execute callback then waits for
-        ``job.done``. No-op for topic goals."""
-        with self._cond:
+        the answer. No-op for topic goals."""
+        with self._lock:
             if job.goal_handle is None or job.released:
                 return
             job.released = True
@@ -266,53 +282,9 @@ class PlannerNode(Node):
         except Exception as exc:   # a goal handle of a server being destroyed
             self.get_logger().warning(f'{job.request_id}: cannot start its execution: {exc!r}')
 
-    def _dequeue(self, job):
-        """Remove a job that has not started; True when it was still waiting."""
-        with self._cond:
-            if job in self._queue:
-                self._queue.remove(job)
-                return True
-        return False
-
-    def _finish_unsolved(self, job, code, message, status=None):
-        """End a job that has no solve result (rejected, canceled before it ran, or failed)."""
-        if status is None:
-            status = Plan.STATUS_CANCELED if code in (ErrorCode.CANCELED, ErrorCode.PREEMPTED) \
-                else Plan.STATUS_INVALID_GOAL
-        plan = convert.empty_plan(job.request_id, status, code, message, job.goal.robot,
-                                  self.get_clock().now().to_msg())
-        job.result = PlanTrajectory.Result(error_code=ErrorCode(value=code), error_msg=message,
-                                           planning_time_s=time.monotonic() - job.received,
-                                           plan=plan)
-        job.done.set()
-
-    def _work(self):
-        while True:
-            with self._cond:
-                while not self._queue and not self._closing:
-                    self._cond.wait()
-                if self._closing:
-                    return
-                job = self._queue.popleft()
-                self._running = job
-            self._release(job)
-            try:
-                if job.should_stop():
-                    code = ErrorCode.PREEMPTED if job.preempted else ErrorCode.CANCELED
-                    self._finish_unsolved(job, code, 'canceled before its solve started')
-                else:
-                    self._run(job)
-            except Exception as exc:   # never lose a result, never kill the worker
-                self.get_logger().error(f'{job.request_id}: {exc!r}\n{traceback.format_exc()}')
-                if not job.done.is_set():
-                    self._finish_unsolved(job, ErrorCode.UNKNOWN, f'internal error: {exc!r}',
-                                          status=Plan.STATUS_NUMERICAL_ERROR)
-            finally:
-                with self._cond:
-                    self._running = None
-                    self._cond.notify_all()
-
-    def _run(self, job):
+    # -------------------------------------------------------------------------------- the solve
+    def _solve(self, job):
+        """The scheduler's ``solve_fn``: solve, publish, write the files; the action result."""
         from ciscvx_core.io.outputs import solution_arrays
         from ciscvx_core.pipeline import solve
         log = self.get_logger()
@@ -333,35 +305,23 @@ class PlannerNode(Node):
                 log.debug(f'{job.request_id}: feedback failed: {exc!r}')
 
         t0 = time.perf_counter()
-        try:
-            result = solve(job.task, job.settings, model=job.model, callback=feedback,
-                           should_stop=job.should_stop)
-        except Exception as exc:
-            log.error(f'{job.request_id}: solve raised {exc!r}\n{traceback.format_exc()}')
-            self._finish_unsolved(job, ErrorCode.UNKNOWN, f'solve failed: {exc!r}',
-                                  status=Plan.STATUS_NUMERICAL_ERROR)
-            return
-        arrays = solution_arrays(result)
+        result = solve(job.task, job.settings, model=job.model, callback=feedback,
+                       should_stop=job.should_stop)
         plan = convert.result_to_plan(result, job.request_id,
                                       stamp=self.get_clock().now().to_msg(),
                                       frame_id=self._param('frame_id'),
-                                      preempted=job.preempted, arrays=arrays)
+                                      preempted=job.preempted, arrays=solution_arrays(result))
         self._plan_pub.publish(plan)
         self._traj_pub.publish(plan.joint_trajectory)
         self.solves += 1
         code = plan.error_code.value
-        msg = plan.message
-        text = (f'{job.request_id}: {result.status} after {result.iterations} iterations, '
-                f'{result.solve_time_s:.2f} s (compile {result.compile_time_s:.1f} s), final '
-                f'time {result.final_time_s:.3f} s, valid {plan.valid}: {msg}')
-        if code == ErrorCode.NONE:
-            log.info(text)
-        else:
-            log.warning(text)
-        self._write_outputs(job, result)      # before the result: it names files that exist
-        job.result = PlanTrajectory.Result(error_code=ErrorCode(value=code), error_msg=msg,
-                                           planning_time_s=time.perf_counter() - t0, plan=plan)
-        job.done.set()
+        (log.info if code == ErrorCode.NONE else log.warning)(
+            f'{job.request_id}: {result.status} after {result.iterations} iterations, '
+            f'{result.solve_time_s:.2f} s (compile {result.compile_time_s:.1f} s), final time '
+            f'{result.final_time_s:.3f} s, valid {plan.valid}: {plan.message}')
+        self._write_outputs(job, result)      # before the answer: it names files that exist
+        return PlanTrajectory.Result(error_code=ErrorCode(value=code), error_msg=plan.message,
+                                     planning_time_s=time.perf_counter() - t0, plan=plan)
 
     def _write_outputs(self, job, result):
         out = self._param('output_dir')
@@ -378,8 +338,8 @@ class PlannerNode(Node):
     # -------------------------------------------------------------------------------- inputs
     def _on_goal(self, msg):
         try:
-            job = Job(msg, 'topic')
-            err = self._validate(job) or self._submit(job)
+            job = GoalJob(msg, 'topic')
+            err = self._submit(job)
             if err:
                 self.get_logger().warning(f'goal {convert.short(job.request_id, 80)} on ~/goal '
                                           f'rejected: {convert.error_name(err[0])}: {err[1]}')
@@ -391,55 +351,51 @@ class PlannerNode(Node):
         return GoalResponse.ACCEPT
 
     def _on_accepted(self, goal_handle):
-        """Validate and enqueue an accepted action goal (no executor thread waits for it)."""
+        """Validate and submit an accepted action goal (no executor thread waits for it)."""
         job = None
         try:
-            job = Job(goal_handle.request.goal, 'action', goal_handle)
-            with self._cond:
+            job = GoalJob(goal_handle.request.goal, 'action', goal_handle)
+            with self._lock:
                 self._jobs[bytes(goal_handle.goal_id.uuid)] = job
-            err = self._validate(job) or self._submit(job)
+            err = self._submit(job)
             if err:
                 self.get_logger().warning(f'goal {convert.short(job.request_id, 80)} rejected: '
                                           f'{convert.error_name(err[0])}: {err[1]}')
-                self._finish_unsolved(job, *err)
-                self._release(job)
         except Exception as exc:
             self.get_logger().error(f'accepting a goal failed: {exc!r}\n'
                                     f'{traceback.format_exc()}')
-            if job is not None and not job.done.is_set():
-                self._finish_unsolved(job, ErrorCode.UNKNOWN, f'internal error: {exc!r}')
-            if job is not None:
-                self._release(job)
-            else:
+            if job is None:
                 goal_handle.execute()
+            elif not job.answered.is_set():
+                self._answer(job, self._unsolved(job, ErrorCode.UNKNOWN,
+                                                 f'internal error: {exc!r}',
+                                                 Plan.STATUS_INVALID_GOAL))
 
     def _on_cancel(self, goal_handle):
         try:
-            with self._cond:
+            with self._lock:
                 job = self._jobs.get(bytes(goal_handle.goal_id.uuid))
-            if job is not None and self._dequeue(job):   # still waiting: end it now
-                job.canceled_in_queue = True
-                self._finish_unsolved(job, ErrorCode.CANCELED, 'canceled while queued')
-                self._release(job)
+            if job is not None:
+                self.scheduler.cancel(job)   # queued: answered now; running: stops next iteration
         except Exception as exc:
             self.get_logger().error(f'cancel callback failed: {exc!r}')
-        return CancelResponse.ACCEPT   # a running solve stops at its next iteration
+        return CancelResponse.ACCEPT
 
     def _execute(self, goal_handle):
-        with self._cond:
+        with self._lock:
             self._inflight += 1
             job = self._jobs.pop(bytes(goal_handle.goal_id.uuid), None)
         try:
             if job is None:
                 raise RuntimeError('no job for this goal')
-            while not job.done.wait(0.05):
+            while not job.answered.wait(0.05):
                 pass
-            if job.canceled_in_queue:
+            if job.canceled or job.outcome is Outcome.CANCELED:
                 # the cancel callback ran just before rclpy marks the goal CANCELING
                 deadline = time.monotonic() + 2.0
                 while not job.cancel_requested() and time.monotonic() < deadline:
                     time.sleep(0.005)
-            result = job.result
+            result = job.answer
             code = result.error_code.value
             if code == ErrorCode.NONE:
                 goal_handle.succeed()
@@ -457,9 +413,9 @@ class PlannerNode(Node):
             return PlanTrajectory.Result(error_code=ErrorCode(value=ErrorCode.UNKNOWN),
                                          error_msg=f'internal error: {exc!r}')
         finally:
-            with self._cond:
+            with self._lock:
                 self._inflight -= 1
-                self._cond.notify_all()
+                self._inflight_cond.notify_all()
 
     def _on_info(self, request, response):
         try:
@@ -470,25 +426,9 @@ class PlannerNode(Node):
                 response.message = (f'unknown robot {request.robot!r}; known: '
                                     f'{", ".join(ROBOT_NAMES)}')
                 return response
-            with self._cond:
+            with self._lock:
                 base = self._base_settings
-            m = robot_model(request.robot, base)
-            names = list(m.joint_names)
-            lo = [-math.inf] * len(names)
-            hi = [math.inf] * len(names)
-            for j, hinge in enumerate(m.joint_names_hinge):
-                if m.joint_limited[j]:
-                    k = names.index(hinge)
-                    lo[k], hi[k] = float(m.joint_range[j][0]), float(m.joint_range[j][1])
-            response.success = True
-            response.message = ''
-            response.joint_names = names
-            response.actuator_names = list(m.actuator_names)
-            response.default_qpos = [float(v) for v in m.default_qpos]
-            response.joint_range_min, response.joint_range_max = lo, hi
-            response.torque_min = [float(v) for v in m.tau_min]
-            response.torque_max = [float(v) for v in m.tau_max]
-            response.contact_names = list(m.contact_names)
+            return robot_info(robot_model(request.robot, base))
         except Exception as exc:
             response.success = False
             response.message = f'internal error: {exc!r}'
@@ -496,27 +436,14 @@ class PlannerNode(Node):
 
     # -------------------------------------------------------------------------------- shutdown
     def close(self, timeout=30.0):
-        """Stop the worker (the running solve stops at its next iteration, queued goals end
+        """Stop the scheduler (the running solve stops at its next iteration, queued goals end
         CANCELED) and wait for the execute callbacks to hand their results back. Idempotent."""
-        with self._cond:
-            if self._closing and not self._worker.is_alive() and self._inflight == 0:
-                return
-            self._closing = True
-            if self._running is not None:
-                self._running.aborted = True
-            pending = list(self._queue)
-            self._queue.clear()
-            self._cond.notify_all()
-        for job in pending:
-            job.aborted = True
-            self._finish_unsolved(job, ErrorCode.CANCELED, 'planner shut down')
-            self._release(job)
-        self._worker.join(timeout)
+        self.scheduler.close(timeout)
         deadline = time.monotonic() + 5.0
-        with self._cond:
+        with self._lock:
             waited = self._inflight > 0
             while self._inflight and time.monotonic() < deadline:
-                self._cond.wait(0.05)
+                self._inflight_cond.wait(0.05)
         if waited:   # let the action server store the results the callbacks just returned
             time.sleep(0.2)
 
@@ -532,7 +459,3 @@ class PlannerNode(Node):
 def main(args=None):
     return spin_node(PlannerNode, 'planner',
                      lambda node: int(node.get_parameter('queue_size').value) + 4, args)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -20,14 +20,19 @@ does with the same model.
 
 Two objectives ship here: :class:`TrackingObjective` (LQR-style: state error and torque deviation
 from a reference plan) used by :class:`PlanTracker`; task rewards live with their task (e.g.
-``cheetah_env.BaselineObjective``). An objective is a callable ``objective(rollouts) -> (B,)``
-costs over a :class:`Rollouts` batch.
+``experiments.cheetah_env.BaselineObjective``). An objective is a callable
+``objective(rollouts) -> (B,)`` costs over a :class:`Rollouts` batch. The reference is a core
+:class:`~ciscvx_core.plan.Plan`, read through :meth:`Plan.at <ciscvx_core.plan.Plan.at>` (the one
+interpolation of a plan in the code base; :class:`PlanReference` is a view over it).
 """
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
+
+from ..dynamics.terrain import Terrain
+from ..plan import Plan
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -316,29 +321,36 @@ def get_state(model, data):
 # ------------------------------------------------------------------------------------------------
 # Reference plan and tracking
 # ------------------------------------------------------------------------------------------------
-class PlanReference:
-    """A plan on a fine time grid, as in ``solution.npz``: ``t`` (M,) non-decreasing (an impact
-    node appears twice: pre, then post), ``qpos`` (M, nq), ``qvel`` (M, nv), ``ctrl`` (M, nu),
-    ``tau`` (M, nu) joint torques.
+def plan_from_trajectory(t, qpos, qvel, ctrl, tau):
+    """A :class:`~ciscvx_core.plan.Plan` that carries only a trajectory (no robot, terrain or
+    contact quantities): ``t`` (M,) non-decreasing (an impact node appears twice: pre, then
+    post), ``qpos`` (M, nq), ``qvel`` (M, nv), ``ctrl`` (M, nu), ``tau`` (M, nu) joint torques.
+    Raises ValueError for times that decrease or arrays of another length."""
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 1 or np.any(np.diff(t) < 0):
+        raise ValueError('plan times must be a non-empty non-decreasing 1-D array')
+    arrays = {k: np.asarray(v, dtype=float) for k, v in
+              zip(PlanReference.FIELDS, (qpos, qvel, ctrl, tau))}
+    for k, v in arrays.items():
+        if v.shape[0] != t.size:
+            raise ValueError(f'plan field {k} has {v.shape[0]} rows, t has {t.size}')
+    return Plan(robot='', mjcf_path='', terrain=Terrain(), joint_names=(), actuator_names=(),
+                contact_names=(), t_nodes=None, t=t, contact_force=None, contact_impulse=None,
+                sd=None, xmax=None, contact_mode=None, impact=None, **arrays)
 
-    Times are relative to the plan's start (``t - t[0]``; the simulation starts at time 0, as
-    the tracker node's replay does). ``at(times)`` interpolates linearly inside each segment and
-    never across a duplicated time (the post-impact value is used from the impact on:
-    right-continuous); before the start and past the end it holds the end values.
+
+class PlanReference:
+    """The reference of the tracking objective: a thin view over :meth:`Plan.at
+    <ciscvx_core.plan.Plan.at>` (the one interpolation of a plan; times relative to the plan's
+    start, right-continuous at impacts, end values held) that returns a dict.
+
+    ``plan``: a :class:`~ciscvx_core.plan.Plan` (e.g. from a solve, or the tracker's replay).
     """
 
     FIELDS = ('qpos', 'qvel', 'ctrl', 'tau')
 
-    def __init__(self, t, qpos, qvel, ctrl, tau):
-        t = np.asarray(t, dtype=float)
-        if t.ndim != 1 or t.size < 1 or np.any(np.diff(t) < 0):
-            raise ValueError('plan times must be a non-empty non-decreasing 1-D array')
-        self.t = t - t[0]
-        self.data = {k: np.asarray(v, dtype=float) for k, v in
-                     zip(self.FIELDS, (qpos, qvel, ctrl, tau))}
-        for k, v in self.data.items():
-            if v.shape[0] != self.t.size:
-                raise ValueError(f'plan field {k} has {v.shape[0]} rows, t has {self.t.size}')
+    def __init__(self, plan):
+        self.plan = plan
 
     @classmethod
     def from_arrays(cls, arrays, gear=None):
@@ -348,22 +360,15 @@ class PlanReference:
             if gear is None:
                 raise ValueError('the plan has no tau: pass the actuator gears')
             arrays = dict(arrays, tau=np.asarray(arrays['ctrl']) * np.asarray(gear))
-        return cls(*(np.asarray(arrays[k]) for k in ('t',) + cls.FIELDS))
+        return cls(plan_from_trajectory(*(np.asarray(arrays[k]) for k in ('t',) + cls.FIELDS)))
 
     @property
     def duration(self):
-        return float(self.t[-1] - self.t[0])
+        return self.plan.duration
 
     def at(self, times):
-        """Dict of (T, ·) arrays at ``times`` (T,)."""
-        t = np.asarray(times, dtype=float)
-        tt = self.t
-        j = np.clip(np.searchsorted(tt, t, side='right') - 1, 0, tt.size - 1)
-        j1 = np.minimum(j + 1, tt.size - 1)
-        h = tt[j1] - tt[j]
-        s = np.where(h > 0, (t - tt[j]) / np.where(h > 0, h, 1.0), 0.0)
-        s = np.clip(s, 0.0, 1.0)[:, None]
-        return {k: v[j] + s * (v[j1] - v[j]) for k, v in self.data.items()}
+        """Dict of (T, ·) arrays (``qpos``, ``qvel``, ``ctrl``, ``tau``) at ``times`` (T,)."""
+        return dict(zip(self.FIELDS, self.plan.at(np.asarray(times, dtype=float))))
 
 
 @dataclass(frozen=True)
@@ -418,7 +423,8 @@ class TrackingObjective:
 class PlanTracker:
     """Closed-loop tracking of a plan by predictive sampling (a tracker mode besides PD).
 
-    ``plan``: a :class:`PlanReference` or a mapping with ``t, qpos, qvel, ctrl, tau``.
+    ``plan``: a :class:`~ciscvx_core.plan.Plan`, a :class:`PlanReference` or a mapping with
+    ``t, qpos, qvel, ctrl, tau``.
     Each call to :meth:`control` replans from the current state: the nominal (last kept knots,
     at the start the plan's own controls), the plan's feed-forward controls on the current knot
     grid, and Gaussian perturbations are rolled out and scored with :class:`TrackingObjective`.
@@ -428,6 +434,8 @@ class PlanTracker:
     """
 
     def __init__(self, model, plan, config=SamplerConfig(), weights=None, feedforward=True):
+        if isinstance(plan, Plan):
+            plan = PlanReference(plan)
         self.reference = plan if isinstance(plan, PlanReference) else \
             PlanReference.from_arrays(plan, gear=model.actuator_gear[:, 0])
         self.objective = TrackingObjective(self.reference, model, weights)
@@ -465,7 +473,7 @@ def rollout_reference(model, qpos, qvel, controls, frame_skip=1, t0=0.0):
     """A feasible reference plan: roll the control sequence ``controls`` (K, nu), each held for
     ``frame_skip`` physics steps, out in MuJoCo from ``(qpos, qvel)`` at ``t0``. Returns the
     arrays of a plan (``t``, ``qpos``, ``qvel``, ``ctrl``, ``tau``; K+1 rows at the control
-    period, the control of the last row repeated) for :class:`PlanReference`."""
+    period, the control of the last row repeated) for :meth:`PlanReference.from_arrays`."""
     d = mujoco.MjData(model)
     d.time, d.qpos[:], d.qvel[:] = t0, qpos, qvel
     mujoco.mj_forward(model, d)
