@@ -265,3 +265,15 @@ def test_a_goal_may_lower_the_time_limit_never_raise_or_lift_it():
     assert capped_time_limit(10.0, 0.0) == 10.0      # 0 = none: not allowed past the cap
     assert capped_time_limit(0.0, 3.0) == 3.0        # no cap: the goal's own limit
     assert capped_time_limit(0.0, 0.0) == 0.0
+
+
+def test_the_scheduler_imports_without_rclpy():
+    import subprocess
+    import sys
+    from conftest import REPO
+    code = ('import sys; import ciscvx_ros.planner.scheduler; '
+            'bad = sorted(m for m in sys.modules if m.split(".")[0] in '
+            '("rclpy", "ciscvx_interfaces")); assert not bad, bad; print("ok")')
+    proc = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == 'ok', proc.stderr[-2000:]
