@@ -1,4 +1,5 @@
 """The SCP loop of CI-SCvx (paper Sec. V): ``init`` / ``step`` / ``solve`` and Algorithm 1."""
+from .chain import chain, renumbered
 from .homotopy import (BISECT, HOLD, SHRINK, DeltaUpdate, HomotopyHistory, next_delta,
                        run_scripted, should_continue)
 from .loop import (Linearization, ScpProblem, ScpState, cancel, init, result, solve, step)
@@ -8,5 +9,6 @@ from .status import ScpStatus
 __all__ = [
     'ScpProblem', 'Linearization', 'ScpState', 'init', 'step', 'solve', 'cancel', 'result',
     'IterationRecord', 'ScpResult', 'ScpStatus', 'HomotopyHistory', 'DeltaUpdate',
-    'next_delta', 'should_continue', 'run_scripted', 'BISECT', 'HOLD', 'SHRINK',
+    'next_delta', 'should_continue', 'run_scripted', 'BISECT', 'HOLD', 'SHRINK', 'chain',
+    'renumbered',
 ]
