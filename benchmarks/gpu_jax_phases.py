@@ -43,8 +43,8 @@ def time_robot(name, nodes, substeps, calls):
     problem = build_problem(_task(model), settings, model)
     z = problem.initial_guess()
     b = problem.layout.unpack(z)
-    args = (problem.params, b['Xm'], b['Xp'], b['U'], b['S'], b['Phi'], b['Gam'],
-            float(settings.delta0))
+    args = (problem.params, problem.modes.kernel_arrays(), b['Xm'], b['Xp'], b['U'], b['S'],
+            b['Phi'], b['Gam'], float(settings.delta0))
     dev_args = jax.device_put(args)
     t0 = time.perf_counter()
     compiled = problem.kernels.linearize.lower(*dev_args).compile()

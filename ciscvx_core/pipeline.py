@@ -4,7 +4,6 @@
 planner, the benchmarks). A failed solve is a value: its status says what happened, and the best
 iterate, its trajectory and its verification report are still returned.
 """
-import dataclasses
 import threading
 import time
 from dataclasses import dataclass
@@ -14,7 +13,7 @@ import numpy as np
 from . import scp
 from .config import SolverSettings
 from .robots import load_robot
-from .transcription.modes import mode_fix
+from .transcription.modes import ModeFix, mode_fix
 from .transcription.problem import CitoProblem
 from .transcription.trajectory import (Verification, contact_modes, fine_trajectory,
                                        impact_nodes, verify)
@@ -76,11 +75,12 @@ class SolveResult:
         return self.status == scp.ScpStatus.CONVERGED.value
 
 
-def build_problem(task, settings, model=None, stance=False):
+def build_problem(task, settings, model=None, modes=None):
     """The transcription of ``task``; kernels are shared with earlier tasks of the same robot.
-    ``stance``: with the stance rows of the mode-fixed refinement."""
+    ``modes``: a ``transcription.modes.ModeFix``, the mode-fixed refinement's variant (with the
+    stance rows; ``ModeFix.free`` fixes none), or None for Algorithm 1's problem."""
     model = model or robot_model(task.robot, settings)
-    return CitoProblem(model, task, settings, stance=stance)
+    return CitoProblem(model, task, settings, modes=modes)
 
 
 @dataclass(frozen=True)
@@ -150,8 +150,7 @@ def _refine(problem, res, callback=None, should_stop=None):
     iterate when it converged, else Algorithm 1's iterate and the refinement's reason."""
     s = problem.settings
     fix = mode_fix(problem, problem.layout.unpack(res.z), s.refine_min_load)
-    rp = build_problem(problem.task, s, problem.model, stance=True)
-    rp.params.update(cc_branch=fix.branch, stance_mask=fix.contact.astype(float))
+    rp = build_problem(problem.task, s, problem.model, modes=fix)
     t0 = time.perf_counter()
     rp.warmup(res.z)
     compile_s = time.perf_counter() - t0
@@ -161,26 +160,10 @@ def _refine(problem, res, callback=None, should_stop=None):
     ps = s.scp().replace(delta0=res.delta, fixed_delta=True, time_limit_s=limit,
                          max_iterations=int(s.refine_max_iterations),
                          eps_px=float(s.refine_eps_px or s.eps_px))
-    n1 = res.iterations
-
-    def renumbered(rec):
-        if callback is not None:
-            callback(dataclasses.replace(rec, iteration=rec.iteration + n1))
-    r2 = scp.solve(rp, res.z, ps, callback=renumbered, should_stop=should_stop)
+    r2 = scp.solve(rp, res.z, ps, callback=scp.renumbered(callback, res.iterations),
+                   should_stop=should_stop)
     used = r2.status == scp.ScpStatus.CONVERGED
-    phase = {k: res.phase_ms.get(k, 0.0) + r2.phase_ms.get(k, 0.0)
-             for k in set(res.phase_ms) | set(r2.phase_ms)}
-    history = list(res.history) + [dataclasses.replace(r, iteration=r.iteration + n1)
-                                   for r in r2.history]
-    base = r2 if used else res
-    status = r2.status if r2.status == scp.ScpStatus.CANCELED else res.status
-    message = r2.message if status != res.status else res.message
-    if used:
-        message = f'{res.message}; mode-fixed refinement {r2.message}'
-    combined = dataclasses.replace(
-        base, status=status, message=message, iterations=n1 + r2.iterations, history=history,
-        solve_time_s=res.solve_time_s + r2.solve_time_s, phase_ms=phase,
-        best_iteration=(r2.best_iteration + n1) if used else res.best_iteration)
+    combined = scp.chain(res, r2, used, label='mode-fixed refinement')
     return combined, Refinement(status=r2.status.value, message=r2.message,
                                 iterations=r2.iterations, modes=tuple(fix.describe()),
                                 used=used), compile_s
@@ -204,7 +187,8 @@ def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):
         z0 = problem.initial_guess()
         problem.linearize(z0, settings.delta0)
         if settings.refine_modes:      # the refinement's kernel (with the stance rows)
-            build_problem(task, settings, model, stance=True).linearize(z0, settings.delta0)
+            free = ModeFix.free(problem.N - 1, model.n_contacts)
+            build_problem(task, settings, model, modes=free).linearize(z0, settings.delta0)
         sol = problem.layout.unpack(z0)
         fine_trajectory(problem, sol)
         verify(problem, sol)

@@ -10,7 +10,7 @@ from ciscvx_core.dynamics import fischer_burmeister
 from ciscvx_core.pipeline import build_problem, robot_model
 from ciscvx_core.transcription import nodes
 from ciscvx_core.transcription.augmented import N_CC
-from ciscvx_core.transcription.modes import mode_fix
+from ciscvx_core.transcription.modes import ModeFix, mode_fix
 from ciscvx_core.transcription.task import make_task
 
 
@@ -65,7 +65,15 @@ def _monopod_task(settings):
 def refinement_problem():
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12)
     model, task = _monopod_task(settings)
-    return build_problem(task, settings, model, stance=True)
+    return build_problem(task, settings, model,
+                         modes=ModeFix.free(settings.nodes - 1, model.n_contacts))
+
+
+def _held(p, branch=None):
+    """A :class:`ModeFix` of ``p``'s shape that holds every contact on every interval."""
+    K, nc = p.N - 1, p.model.n_contacts
+    branch = np.zeros((K, 3 * nc)) if branch is None else branch
+    return ModeFix(branch=branch, contact=np.ones((K, nc), bool), slide=np.zeros((K, nc), bool))
 
 
 def test_mode_fix_reads_flight_stick_and_slide(refinement_problem):
@@ -90,10 +98,10 @@ def test_mode_fix_reads_flight_stick_and_slide(refinement_problem):
 
 def test_refinement_rows_match_central_differences(refinement_problem):
     """The branch rows of Ψ and the stance rows: Jacobians against central differences."""
-    p = refinement_problem
+    p0 = refinement_problem
     rng = np.random.default_rng(4)
-    p.params['cc_branch'] = rng.integers(0, 3, p.params['cc_branch'].shape).astype(float)
-    p.params['stance_mask'] = np.ones_like(p.params['stance_mask'])
+    branch = rng.integers(0, 3, p0.modes.branch.shape).astype(float)
+    p = build_problem(p0.task, p0.settings, p0.model, modes=_held(p0, branch))
     z = p.initial_guess() + 1e-2 * p.layout.scale * rng.standard_normal(p.layout.n)
     lin = p.linearize(z, 0.05)
     groups = {g.name: g for g in p.groups}
@@ -129,6 +137,10 @@ def test_refinement_runs_at_fixed_delta_with_its_own_tolerances(monkeypatch, ref
     combined, ref, _ = pipeline._refine(problem, res)
     ps = seen['settings']
     assert seen['problem'].stance and ps.fixed_delta and ps.delta0 == res.delta
+    fix = mode_fix(problem, problem.layout.unpack(res.z), settings.refine_min_load)
+    np.testing.assert_array_equal(seen['problem'].modes.branch, fix.branch)
+    np.testing.assert_array_equal(seen['problem'].modes.contact, fix.contact)
+    assert not problem.stance and not problem.modes.contact.any(), 'Algorithm 1 unchanged'
     assert ps.max_iterations == 7 and ps.eps_px == expected and ps.eps_ep == settings.eps_ep
     assert not ref.used and combined.best_iteration == res.best_iteration
     np.testing.assert_array_equal(combined.z, res.z)
@@ -140,15 +152,13 @@ def test_stance_rows_on_a_finer_integration_hold_between_the_substep_points(refi
     integration's substep instants, so λ and sd there agree with the coarse rows up to the RK
     error (a few % at 3 substeps of a perturbed guess); the rows in between are new, and their
     count is 3 (P + 1) nc."""
-    p = refinement_problem
+    p0 = refinement_problem
+    p = build_problem(p0.task, p0.settings, p0.model, modes=_held(p0))
     s = p.settings.replace(refine_substeps=2 * p.settings.substeps)
-    fine = build_problem(p.task, s, p.model, stance=True)
+    fine = build_problem(p.task, s, p.model, modes=_held(p0))
     nc, K = p.model.n_contacts, p.N - 1
     rows = {g.name: g.r for g in fine.groups if g.name == 'stance'}
     assert rows['stance'] == 3 * (2 * p.settings.substeps + 1) * nc
-    mask = np.ones((K, nc))
-    for q in (p, fine):
-        q.params['stance_mask'] = mask
     rng = np.random.default_rng(7)
     z = p.initial_guess() + 1e-2 * p.layout.scale * rng.standard_normal(p.layout.n)
     coarse_v = p.linearize(z, 0.05).data['stance'].value.reshape(K, 3, -1, nc)
@@ -184,3 +194,82 @@ def test_a_verification_failure_keeps_the_refinement_note(monkeypatch):
     assert out.message.startswith('converged at the nodes, but ')
     assert out.message.endswith('(mode-fixed refinement not used: fake max_iterations)')
     assert out.refinement.status == 'max_iterations' and not out.refinement.used
+
+
+def test_a_new_mode_fix_is_a_new_problem_on_the_same_compiled_kernel(refinement_problem):
+    """The variant's arrays are traced arguments: problems of two fixes share one kernel set,
+    and linearizing the second compiles nothing; their Ψ rows follow their own branch codes."""
+    p0 = refinement_problem
+    z = p0.initial_guess()
+    p0.linearize(z, 0.05)
+    size = p0.kernels.linearize._cache_size()
+    K, nc = p0.N - 1, p0.model.n_contacts
+    first = np.full((K, 3 * nc), 1.0)
+    p1 = build_problem(p0.task, p0.settings, p0.model, modes=_held(p0, first))
+    p2 = build_problem(p0.task, p0.settings, p0.model, modes=_held(p0, 2.0 * first))
+    assert p1.kernels is p0.kernels and p2.kernels is p0.kernels
+    v1, v2 = (q.linearize(z, 0.05).data['psi'].value for q in (p1, p2))
+    assert p0.kernels.linearize._cache_size() == size
+    assert not np.array_equal(v1, v2)
+    np.testing.assert_array_equal(p0.modes.branch, 0.0), 'the free problem is not changed'
+
+
+def test_mode_fix_is_read_only_and_checks_its_shapes():
+    fix = ModeFix.free(3, 2)
+    assert fix.branch.shape == (3, 6) and fix.stance_mask.shape == (3, 2)
+    assert not fix.branch.any() and not fix.contact.any()
+    with pytest.raises(ValueError):
+        fix.branch[0, 0] = 1.0
+    with pytest.raises(ValueError, match='branch has shape'):
+        ModeFix(branch=np.zeros((3, 5)), contact=np.zeros((3, 2)), slide=np.zeros((3, 2)))
+    with pytest.raises(ValueError, match='branch codes'):
+        ModeFix(branch=np.full((3, 6), 3.0), contact=np.zeros((3, 2)), slide=np.zeros((3, 2)))
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12)
+    model, task = _monopod_task(settings)
+    with pytest.raises(ValueError, match='modes are of'):
+        build_problem(task, settings, model, modes=ModeFix.free(5, model.n_contacts))
+
+
+def test_named_rows_of_theta_and_psi_index_their_rows_contact_major():
+    assert nodes.theta_rows(nodes.THETA_NONPENETRATION, 3).tolist() == [4, 9, 14]
+    assert nodes.theta_rows(nodes.THETA_SD, 2).tolist() == [0, 5]
+    assert nodes.psi_rows(nodes.PSI_RHO, 3).tolist() == [2, 5, 8]
+    assert nodes.psi_rows(nodes.PSI_SD, 1).tolist() == [0]
+    kinds = (nodes.THETA_SD, nodes.THETA_RESTITUTION, nodes.THETA_SLIP, nodes.THETA_CONE,
+             nodes.THETA_NONPENETRATION)
+    assert sorted(kinds) == list(range(nodes.THETA_ROWS))
+    assert sorted((nodes.PSI_SD, nodes.PSI_LAMBDA, nodes.PSI_RHO)) == list(range(nodes.PSI_ROWS))
+    # Ψ's rows are FB of the pairs PSI_PAIRS names, at the rows psi_rows gives
+    rng = np.random.default_rng(1)
+    y0, y1 = (jnp.asarray(rng.uniform(lo, lo + 1, 2 * N_CC)) for lo in (0, 1))
+    d = np.asarray(y1 - y0).reshape(2, N_CC)
+    rows = np.asarray(nodes.psi(2, y1, y0, 0.3))
+    for kind, (a, b) in enumerate(nodes.PSI_PAIRS):
+        np.testing.assert_allclose(rows[nodes.psi_rows(kind, 2)],
+                                   np.asarray(fischer_burmeister(d[:, a], d[:, b], 0.3)))
+
+
+def test_theta_nonpenetration_row_is_minus_sd_and_data_at_the_first_node(refinement_problem):
+    """Θ's THETA_NONPENETRATION row is −sd/L̄; at node 1 the problem clamps it to ≤ 0 with a zero
+    Jacobian, and leaves every other row and node as the kernel computed them."""
+    from ciscvx_core.dynamics import contact_kinematics
+    p = refinement_problem
+    nq, nx, nc = p.model.nq, p.model.nx, p.model.n_contacts
+    b = p.layout.unpack(p.initial_guess())
+
+    def sd():
+        return np.asarray(contact_kinematics(p.model, p.terrain, b['Xm'][0, :nq],
+                                             b['Xm'][0, nq:nx]).sd)
+    b['Xm'][0, 1:nq:3] -= sd().min() + 0.01 * p.scales.length    # start 1 % L̄ in the ground
+    z = p.layout.pack(b)
+    rows = nodes.theta_rows(nodes.THETA_NONPENETRATION, nc)
+    raw = np.asarray(nodes.theta(p.model, p.terrain, p.scales, b['Xm'][0, :nx],
+                                 b['Xp'][0, nq:nx], b['Phi'][0], b['Gam'][0], 0.05))
+    np.testing.assert_allclose(raw[rows], -sd() / p.scales.length, rtol=1e-12)
+    assert raw[rows].max() > 0
+    th = p.linearize(z, 0.05).data['theta']
+    np.testing.assert_array_equal(th.value[0, rows], np.minimum(raw[rows], 0.0))
+    assert all(np.all(j[0, rows] == 0.0) for j in th.jac.values())
+    others = np.setdiff1d(np.arange(th.value.shape[1]), rows)
+    np.testing.assert_allclose(th.value[0, others], raw[others], rtol=1e-10, atol=1e-12)
+    assert any(np.any(j[1:, rows] != 0.0) for j in th.jac.values()), 'later nodes keep theirs'

@@ -39,19 +39,29 @@ def _foh_points(u0, u1, substeps):
     return (1.0 - tau) * u0 + tau * u1
 
 
+def _group(value, *jac):
+    """One group's entry of :func:`linearize_all`: its value and its terms' Jacobians in term
+    order (a pytree of string keys only, so it sorts under jit)."""
+    return {'value': value, 'jac': tuple(jac)}
+
+
 def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, lambda_switch,
-                  endpoints, stance, stance_substeps, params, Xm, Xp, U, S, Phi, Gam, delta):
+                  endpoints, stance, stance_substeps, params, modes, Xm, Xp, U, S, Phi, Gam,
+                  delta):
     """Values and Jacobians of every nonconvex constraint of (17) at one iterate.
 
     The math is written for one interval / one node (``augmented.py``, ``nodes.py``) and vmapped
     here, in one place; this is the single jit boundary of an SCP iteration ("linearize all
     intervals"). Shapes: ``Xm, Xp (N, nx̃)``, ``U (N−1, 2, nu)``, ``S (N−1,)``,
-    ``Phi (N, nc, 2)``, ``Gam (N, nc)``; ``delta`` scalar. Returns ``{'<group>/value': (K, r),
-    '<group>/<term>': (K, r, w)}`` for the groups of ``problem.py``. ``cc_average``: the
+    ``Phi (N, nc, 2)``, ``Gam (N, nc)``; ``delta`` scalar; ``modes`` the traced arrays of the
+    problem's variant (``modes.ModeFix.kernel_arrays``: ``branch (N−1, 3 nc)`` of ``psi``,
+    ``stance_mask (N−1, nc)``). Returns ``{group: {'value': (K, r), 'jac': (J₀, J₁, …)}}`` for
+    the linearized groups of ``problem.py``, ``J_t (K, r, w_t)`` the Jacobian of the group's
+    term t (``problem.py`` adds the constant ones). ``cc_average``: the
     integral cross-complementarity compares interval averages (see ``nodes.psi``);
     ``weight_lambda`` weights its ∫|λ|~ argument (switched on late in the homotopy when
     ``lambda_switch`` > 0, see ``nodes.psi``). ``stance``: also the mode-fixed stance rows
-    (``nodes.stance_rows``) at every RK point, masked by ``params['stance_mask'] (N−1, nc)``;
+    (``nodes.stance_rows``) at every RK point, masked by ``modes['stance_mask']``;
     ``stance_substeps``: the RK substeps of the integration those points come from (a finer one
     than the dynamics' holds the rows between the dynamics' substep points too).
     """
@@ -64,9 +74,8 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
         return interval_sensitivities(rhs, x0, u0, u1, s, substeps, order)
 
     x1, A, B0, B1, Sv = jax.vmap(one_interval)(Xp[:-1], U[:, 0], U[:, 1], S)
-    out = {'dynamics/value': Xm[1:] - x1,
-           'dynamics/0': -A, 'dynamics/1': -jnp.concatenate([B0, B1], axis=-1),
-           'dynamics/2': -Sv[..., None]}
+    out = {'dynamics': _group(Xm[1:] - x1, -A, -jnp.concatenate([B0, B1], axis=-1),
+                              -Sv[..., None])}
 
     def impact(xm, vp, phi):
         return nodes.impact_residual(model, terrain, xm, vp, phi)
@@ -76,24 +85,20 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
 
     xm, vp = Xm[:, :nx], Xp[:, nq:nx]
     jimp = jax.vmap(jax.jacfwd(impact, argnums=(0, 1, 2)))(xm, vp, Phi)
-    out['impact/value'] = jax.vmap(impact)(xm, vp, Phi)
-    out['impact/0'], out['impact/1'] = jimp[0], jimp[1]
-    out['impact/2'] = jimp[2].reshape(jimp[2].shape[:2] + (2 * nc,))
+    out['impact'] = _group(jax.vmap(impact)(xm, vp, Phi), jimp[0], jimp[1],
+                           jimp[2].reshape(jimp[2].shape[:2] + (2 * nc,)))
     jth = jax.vmap(jax.jacfwd(theta, argnums=(0, 1, 2, 3)))(xm, vp, Phi, Gam)
-    out['theta/value'] = jax.vmap(theta)(xm, vp, Phi, Gam)
-    out['theta/0'], out['theta/1'], out['theta/3'] = jth[0], jth[1], jth[3]
-    out['theta/2'] = jth[2].reshape(jth[2].shape[:2] + (2 * nc,))
+    out['theta'] = _group(jax.vmap(theta)(xm, vp, Phi, Gam), jth[0], jth[1],
+                          jth[2].reshape(jth[2].shape[:2] + (2 * nc,)), jth[3])
 
     def psi(y_next, y_start, s, branch):
         scale = sc.t_nominal / s if cc_average else 1.0
         return nodes.psi(nc, y_next, y_start, delta, scale, weight_lambda, lambda_switch,
                          branch, params['cc_eps'])
 
-    yn, ys, br = Xm[1:, aug.cc], Xp[:-1, aug.cc], params['cc_branch']
+    yn, ys, br = Xm[1:, aug.cc], Xp[:-1, aug.cc], modes['branch']
     jpsi = jax.vmap(jax.jacfwd(psi, argnums=(0, 1, 2)))(yn, ys, S, br)
-    out['psi/value'] = jax.vmap(psi)(yn, ys, S, br)
-    out['psi/0'], out['psi/1'] = jpsi[0], jpsi[1]
-    out['psi/2'] = jpsi[2][..., None]
+    out['psi'] = _group(jax.vmap(psi)(yn, ys, S, br), jpsi[0], jpsi[1], jpsi[2][..., None])
 
     if endpoints:
         nu = U.shape[-1]
@@ -108,8 +113,7 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
 
         xs_, u01_, xe_ = Xp[:-1, :nx], U.reshape(U.shape[0], 2 * nu), Xm[1:, :nx]
         jen = jax.vmap(jax.jacfwd(ends, argnums=(0, 1, 2)))(xs_, u01_, xe_)
-        out['endpoints/value'] = jax.vmap(ends)(xs_, u01_, xe_)
-        out['endpoints/0'], out['endpoints/1'], out['endpoints/2'] = jen
+        out['endpoints'] = _group(jax.vmap(ends)(xs_, u01_, xe_), *jen)
 
     if stance:
         h_f = sc.smooth * sc.force
@@ -133,17 +137,15 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
             return nodes.stance_rows(lam, sd, mask, params['stance_eps'], params['stance_lift'])
 
         xs_, u01_ = Xp[:-1, :nx], U.reshape(U.shape[0], -1)
-        mask = params['stance_mask']
+        mask = modes['stance_mask']
         jst = jax.vmap(jax.jacfwd(stance_fn, argnums=(0, 1, 2)))(xs_, u01_, S, mask)
-        out['stance/value'] = jax.vmap(stance_fn)(xs_, u01_, S, mask)
-        out['stance/0'], out['stance/1'] = jst[0], jst[1]
-        out['stance/2'] = jst[2][..., None]
+        out['stance'] = _group(jax.vmap(stance_fn)(xs_, u01_, S, mask), jst[0], jst[1],
+                               jst[2][..., None])
 
     def goal_fn(x):
         return nodes.goal_residual(model, x, params['goal_q'], params['mask_q'],
                                    params['goal_v'], params['mask_v'])
-    out['goal/value'] = goal_fn(Xp[-1, :nx])[None]
-    out['goal/0'] = jax.jacfwd(goal_fn)(Xp[-1, :nx])[None]
+    out['goal'] = _group(goal_fn(Xp[-1, :nx])[None], jax.jacfwd(goal_fn)(Xp[-1, :nx])[None])
     return out
 
 

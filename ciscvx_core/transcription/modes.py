@@ -17,27 +17,77 @@ fixed on that side, so the conditions hold with δ = 0 up to the path tolerance 
 
 Branch codes are those of ``nodes.psi``: 0 keeps FB^δ, 1 fixes the first argument, 2 the
 second.
+
+A :class:`ModeFix` is the refinement's variant of problem (17): ``CitoProblem(..., modes=fix)``
+holds it, and its arrays enter the one compiled linearization as traced arguments (a new fix
+does not recompile).
 """
 from dataclasses import dataclass
 
 import numpy as np
 
 from .augmented import CC_GAMMA, CC_LAMBDA, CC_PHI, CC_RHO, CC_SD, N_CC
+from .nodes import PSI_LAMBDA, PSI_RHO, PSI_ROWS, PSI_SD, psi_rows
+
+KEEP, FIRST, SECOND = 0, 1, 2       # branch codes of ``nodes.psi``
+
+
+def _frozen(a, dtype):
+    a = np.array(a, dtype=dtype)
+    a.setflags(write=False)
+    return a
 
 
 @dataclass(frozen=True, eq=False)
 class ModeFix:
-    """Fixed modes of one solution.
+    """Fixed modes of one solution (read-only arrays).
 
     Attributes:
-        branch: ``(N−1, 3 nc)`` branch code per pair (``nodes.psi`` row order).
+        branch: ``(N−1, 3 nc)`` float branch code per pair (``nodes.psi`` row order:
+            ``nodes.psi_rows``), one of ``KEEP``, ``FIRST``, ``SECOND``.
         contact: ``(N−1, nc)`` bool, held in contact (the stance mask).
         slide: ``(N−1, nc)`` bool, in contact and sliding on the cone edge.
+
+    Raises:
+        ValueError: shapes that disagree, or a code other than 0, 1, 2.
     """
 
     branch: np.ndarray
     contact: np.ndarray
     slide: np.ndarray
+
+    def __post_init__(self):
+        branch = _frozen(self.branch, float)
+        contact, slide = _frozen(self.contact, bool), _frozen(self.slide, bool)
+        if contact.ndim != 2 or slide.shape != contact.shape:
+            raise ValueError(f'contact {contact.shape} and slide {slide.shape} must be one '
+                             f'(N−1, nc) shape')
+        if branch.shape != (contact.shape[0], PSI_ROWS * contact.shape[1]):
+            raise ValueError(f'branch has shape {branch.shape}, expected '
+                             f'{(contact.shape[0], PSI_ROWS * contact.shape[1])}')
+        if not np.all(np.isin(branch, (KEEP, FIRST, SECOND))):
+            raise ValueError('branch codes must be 0 (keep), 1 (first) or 2 (second)')
+        object.__setattr__(self, 'branch', branch)
+        object.__setattr__(self, 'contact', contact)
+        object.__setattr__(self, 'slide', slide)
+
+    @classmethod
+    def free(cls, intervals, nc):
+        """No mode fixed: every pair keeps FB^δ and no stance row is active (Algorithm 1's
+        problem (17); with the stance rows, the refinement's structure before a fix)."""
+        off = np.zeros((int(intervals), int(nc)), bool)
+        return cls(branch=np.zeros((off.shape[0], PSI_ROWS * off.shape[1])), contact=off,
+                   slide=off)
+
+    @property
+    def stance_mask(self):
+        """``(N−1, nc)`` float, 1 where a contact is held (``nodes.stance_rows``' mask)."""
+        return self.contact.astype(float)
+
+    def kernel_arrays(self):
+        """The traced arguments of the linearization kernel: ``{'branch': (N−1, 3 nc),
+        'stance_mask': (N−1, nc)}``, float."""
+        return {'branch': self.branch, 'stance_mask': self.stance_mask}
 
     def describe(self):
         """One string per contact: ``F`` flight, ``S`` stick, ``L`` slide, per interval."""
@@ -62,10 +112,11 @@ def mode_fix(problem, sol, min_load=0.0):
     contact = ((d[..., CC_PHI] > np.maximum(d[..., CC_LAMBDA], d[..., CC_SD]))
                & (d[..., CC_PHI] > min_load))
     slide = contact & (d[..., CC_GAMMA] > d[..., CC_RHO])
-    first, second = 1, 2
-    b_sd = np.where(contact, second, first)                 # (φⁿ, sd)
-    b_lam = np.where(contact, 0, first)                     # (φⁿ, |λ|~): stance rows hold λ
-    b_rho = np.where(slide, second, first)                  # (γ, ρ)
-    b_rho = np.where(contact, b_rho, np.where(d[..., CC_GAMMA] <= d[..., CC_RHO], first, second))
-    branch = np.stack([b_sd, b_lam, b_rho], axis=-1).reshape(problem.N - 1, -1)
-    return ModeFix(branch=branch.astype(float), contact=contact, slide=slide)
+    branch = np.zeros((problem.N - 1, PSI_ROWS * contact.shape[1]))
+    rows = {kind: psi_rows(kind, contact.shape[1]) for kind in (PSI_SD, PSI_LAMBDA, PSI_RHO)}
+    branch[:, rows[PSI_SD]] = np.where(contact, SECOND, FIRST)          # (φⁿ, sd)
+    branch[:, rows[PSI_LAMBDA]] = np.where(contact, KEEP, FIRST)        # stance rows hold λ
+    branch[:, rows[PSI_RHO]] = np.where(                                # (γ, ρ)
+        contact, np.where(slide, SECOND, FIRST),
+        np.where(d[..., CC_GAMMA] <= d[..., CC_RHO], FIRST, SECOND))
+    return ModeFix(branch=branch, contact=contact, slide=slide)

@@ -9,11 +9,44 @@
   relaxed by (16). The path part of Ψ, ``Δy^g ≤ ε`` (13), is linear and lives in ``problem.py``.
 
 Every argument of a Fischer–Burmeister function is dimensionless (see ``scales.py``).
+
+Both groups are contact-major: contact i owns rows ``i·R … i·R + R − 1`` with R = ``THETA_ROWS``
+or ``PSI_ROWS``, in the order of the named row kinds below; :func:`theta_rows` and
+:func:`psi_rows` give the rows of one kind for nc contacts.
 """
 import jax.numpy as jnp
+import numpy as np
 
 from .. import dynamics as dyn
 from .augmented import CC_GAMMA, CC_LAMBDA, CC_PHI, CC_RHO, CC_SD, N_CC
+
+# rows of Θ^δ per contact (``theta``), (6b)–(6e)
+THETA_SD = 0                # FB^δ(Φⁿ, sd)
+THETA_RESTITUTION = 1       # FB^δ(Φⁿ, |vⁿ(v⁺) + ε vⁿ(v⁻)|~)
+THETA_SLIP = 2              # FB^δ(Φⁿ, |λ|~)
+THETA_CONE = 3              # FB^δ(Γ, ρ)
+THETA_NONPENETRATION = 4    # −sd ≤ 0
+THETA_ROWS = 5
+
+# rows of Ψ^δ per contact (``psi``): the integral pairs (11), each as (first, second) argument
+PSI_SD = 0                  # (∫φⁿ, ∫sd)
+PSI_LAMBDA = 1              # (∫φⁿ, ∫|λ|~)
+PSI_RHO = 2                 # (∫γ, ∫ρ)
+PSI_ROWS = 3
+_PAIRS = {PSI_SD: (CC_PHI, CC_SD), PSI_LAMBDA: (CC_PHI, CC_LAMBDA), PSI_RHO: (CC_GAMMA, CC_RHO)}
+PSI_PAIRS = tuple(_PAIRS[kind] for kind in range(PSI_ROWS))   # (CC_* first, CC_* second)
+
+
+def theta_rows(kind, nc):
+    """Indices of the ``theta`` rows of one ``kind`` (a ``THETA_*``) for nc contacts, ``(nc,)``
+    (contact i's at ``i·THETA_ROWS + kind``)."""
+    return kind + THETA_ROWS * np.arange(int(nc))
+
+
+def psi_rows(kind, nc):
+    """Indices of the ``psi`` rows of one ``kind`` (a ``PSI_*``) for nc contacts, ``(nc,)``
+    (contact i's at ``i·PSI_ROWS + kind``)."""
+    return kind + PSI_ROWS * np.arange(int(nc))
 
 
 def impact_residual(model, terrain, x_minus, v_plus, Phi):
@@ -24,13 +57,13 @@ def impact_residual(model, terrain, x_minus, v_plus, Phi):
 
 
 def theta(model, terrain, sc, x_minus, v_plus, Phi, Gam, delta):
-    """Θ^δ ≤ 0 at one node, ``(5 nc,)``, contact-major rows per contact:
+    """Θ^δ ≤ 0 at one node, ``(THETA_ROWS nc,)`` = ``(5 nc,)``, contact-major rows per contact:
 
-    1. FB^δ(Φⁿ, sd)                              (6b)
-    2. FB^δ(Φⁿ, |vⁿ(v⁺) + ε vⁿ(v⁻)|~)           (6c) as a complementarity
-    3. FB^δ(Φⁿ, |vᵗ(v⁺) + Γ ∂|Φᵗ|~/∂Φᵗ|~)      (6d) as a complementarity
-    4. FB^δ(Γ, |μΦⁿ|~ − |Φᵗ|~)                  (6e)
-    5. −sd ≤ 0                                   (6b), sd ≥ 0 at the node
+    ``THETA_SD``              FB^δ(Φⁿ, sd)                              (6b)
+    ``THETA_RESTITUTION``     FB^δ(Φⁿ, |vⁿ(v⁺) + ε vⁿ(v⁻)|~)           (6c) as a complementarity
+    ``THETA_SLIP``            FB^δ(Φⁿ, |vᵗ(v⁺) + Γ ∂|Φᵗ|~/∂Φᵗ|~)      (6d) as a complementarity
+    ``THETA_CONE``            FB^δ(Γ, |μΦⁿ|~ − |Φᵗ|~)                  (6e)
+    ``THETA_NONPENETRATION``  −sd ≤ 0                                   (6b), sd ≥ 0 at the node
     Φⁿ ≥ 0, Γ ≥ 0 and the friction cone on Φ are convex and kept exactly elsewhere.
     """
     nq = model.nq
@@ -45,27 +78,29 @@ def theta(model, terrain, sc, x_minus, v_plus, Phi, Gam, delta):
                                  sc.smooth_velocity)
     lam = dyn.lambda_c(post.vt, Pt, Gam, h_i) / sc.velocity
     rho = dyn.rho_c(Pt, Pn, model.mu, h_i) / sc.impulse
-    rows = jnp.stack([dyn.fischer_burmeister(a, sd, delta),
-                      dyn.fischer_burmeister(a, restitution, delta),
-                      dyn.fischer_burmeister(a, dyn.smooth_abs(lam, sc.smooth_velocity), delta),
-                      dyn.fischer_burmeister(Gam / sc.velocity, rho, delta),
-                      -sd], axis=-1)
-    return rows.reshape(-1)
+    rows = [None] * THETA_ROWS
+    rows[THETA_SD] = dyn.fischer_burmeister(a, sd, delta)
+    rows[THETA_RESTITUTION] = dyn.fischer_burmeister(a, restitution, delta)
+    rows[THETA_SLIP] = dyn.fischer_burmeister(a, dyn.smooth_abs(lam, sc.smooth_velocity), delta)
+    rows[THETA_CONE] = dyn.fischer_burmeister(Gam / sc.velocity, rho, delta)
+    rows[THETA_NONPENETRATION] = -sd
+    return jnp.stack(rows, axis=-1).reshape(-1)
 
 
 def psi(nc, y_next_minus, y_plus, delta, scale=1.0, weight_lambda=1.0, lambda_switch=0.0,
         branch=None, eps=0.0):
-    """Relaxed integral cross-complementarity Ψ^δ ≤ 0 over one interval, ``(3 nc,)``.
+    """Relaxed integral cross-complementarity Ψ^δ ≤ 0 over one interval, ``(PSI_ROWS nc,)``.
 
     ``y_next_minus, y_plus (5 nc,)`` are the cross-complementarity states at the end and start of
     the interval; their difference is the interval integral of each integrand (eq. 11), in units
     of T̄. ``scale`` multiplies the differences before the FB functions: ``T̄/S`` turns them into
     interval averages (the integrals in normalized time τ), so the relaxation bounds the product
     of the averages by δ/2 whatever the interval length (Proposition 1 holds for any positive
-    weight of the integrals). Rows per contact: FB^δ(∫φⁿ, ∫sd), FB^δ(∫φⁿ, ∫|λ|~),
-    FB^δ(∫γ, ∫ρ). The nonnegativity of each integral, the other half of (16), is a linear
-    constraint (``problem.py``). ``weight_lambda`` multiplies the ∫|λ|~ argument (any positive
-    weight keeps Proposition 1): the pair's bound becomes ∫φⁿ·∫|λ|~ ≤ δ/(2 w). The smooth abs
+    weight of the integrals). Rows per contact (``PSI_PAIRS``): ``PSI_SD`` FB^δ(∫φⁿ, ∫sd),
+    ``PSI_LAMBDA`` FB^δ(∫φⁿ, ∫|λ|~), ``PSI_RHO`` FB^δ(∫γ, ∫ρ). The nonnegativity of each
+    integral, the other half of (16), is a linear constraint (``problem.py``).
+    ``weight_lambda`` multiplies the ∫|λ|~ argument (any positive weight keeps
+    Proposition 1): the pair's bound becomes ∫φⁿ·∫|λ|~ ≤ δ/(2 w). The smooth abs
     is ≈ λ²/(2h) for |λ| < h, so w > 1 tightens the slip of a loaded foot by √w without
     sharpening the kink that the RK substeps would have to resolve. ``lambda_switch`` δ_w > 0
     makes the weight switch on late in the homotopy, w(δ) = clip(δ_w/δ, 1, weight_lambda), with
@@ -80,8 +115,8 @@ def psi(nc, y_next_minus, y_plus, delta, scale=1.0, weight_lambda=1.0, lambda_sw
     """
     d = ((y_next_minus - y_plus) * scale).reshape(nc, N_CC)
     d = d.at[:, CC_LAMBDA].multiply(lambda_weight(delta, weight_lambda, lambda_switch))
-    a = jnp.stack([d[:, CC_PHI], d[:, CC_PHI], d[:, CC_GAMMA]], axis=-1).reshape(-1)
-    b = jnp.stack([d[:, CC_SD], d[:, CC_LAMBDA], d[:, CC_RHO]], axis=-1).reshape(-1)
+    a = jnp.stack([d[:, first] for first, _ in PSI_PAIRS], axis=-1).reshape(-1)
+    b = jnp.stack([d[:, second] for _, second in PSI_PAIRS], axis=-1).reshape(-1)
     rows = dyn.fischer_burmeister(a, b, delta)
     if branch is None:
         return rows

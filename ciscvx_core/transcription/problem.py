@@ -44,7 +44,9 @@ from ..canonical import (Block, Bounds, ConvexSubproblem, GroupData, LinearEqual
 from ..scp import Linearization
 from .augmented import N_CC, AugmentedLayout
 from .kernels import kernels_for
-from .nodes import endpoint_pair_count
+from .modes import ModeFix
+from .nodes import (PSI_ROWS, THETA_NONPENETRATION, THETA_ROWS, endpoint_pair_count,
+                    theta_rows)
 from .scales import task_scales
 from .sparsity import group_patterns, with_patterns
 
@@ -54,9 +56,16 @@ class CitoProblem:
 
     Built once per (robot, task structure): the layout, the constraint groups and their fixed
     sparsity pattern, the jitted linearization. ``settings`` is a ``SolverSettings``.
+
+    ``modes``: None for Algorithm 1's problem; a ``modes.ModeFix`` for the mode-fixed
+    refinement's variant, which adds the stance rows (``nodes.stance_rows``) and fixes the
+    pairs of Ψ on the sides it names (``ModeFix.free``: the stance rows' structure, no mode
+    fixed). The variant's arrays are traced arguments of the shared compiled linearization, so
+    every fix of one structure runs on one kernel set. Nothing changes ``params`` or ``modes``
+    after construction; a new fix is a new problem.
     """
 
-    def __init__(self, model, task, settings, stance=False):
+    def __init__(self, model, task, settings, modes=None):
         self.model, self.task, self.settings = model, task, settings
         self.terrain = task.terrain
         N = self.N = int(settings.nodes)
@@ -75,11 +84,15 @@ class CitoProblem:
                            t_nominal=float(sc.t_nominal),
                            goal_q=np.nan_to_num(task.goal_qpos), mask_q=mask_q,
                            goal_v=np.nan_to_num(task.goal_qvel), mask_v=mask_v,
-                           cc_branch=np.zeros((N - 1, 3 * nc)), cc_eps=float(settings.eps_path),
-                           stance_mask=np.zeros((N - 1, nc)),
+                           cc_eps=float(settings.eps_path),
                            stance_eps=float(settings.refine_slip),
                            stance_lift=float(settings.refine_lift))
-        self.stance = bool(stance)
+        self.stance = modes is not None
+        self.modes = ModeFix.free(N - 1, nc) if modes is None else modes
+        if self.modes.contact.shape != (N - 1, nc):
+            raise ValueError(f'modes are of {self.modes.contact.shape} (interval, contact), '
+                             f'the problem has {(N - 1, nc)}')
+        self._mode_arrays = self.modes.kernel_arrays()
         self.stance_substeps = int(settings.refine_substeps or settings.substeps)
 
         # --- variable scaling (Sec. VI): physical = scale * scaled
@@ -107,7 +120,7 @@ class CitoProblem:
             'dynamics', N - 1, nxt,
             (iXp[:-1], iU.reshape(N - 1, 2 * nu), iS[:, None], iXm[1:]),
             row_scale=self.xt_row_scale))
-        const['dynamics/3'] = np.broadcast_to(np.eye(nxt), (N - 1, nxt, nxt))
+        const['dynamics'] = {3: np.broadcast_to(np.eye(nxt), (N - 1, nxt, nxt))}
         # (17e) impact map, velocity part
         groups.append(LinearizedEquality(
             'impact', N, nq, (iXm[:, :nx], iXp[:, nq:nx], iPhi.reshape(N, 2 * nc)),
@@ -122,12 +135,12 @@ class CitoProblem:
                                             1: np.broadcast_to(-eye, (N,) + eye.shape)})))
         # (17f) impact complementarity
         groups.append(LinearizedInequality(
-            'theta', N, 5 * nc,
+            'theta', N, THETA_ROWS * nc,
             (iXm[:, :nx], iXp[:, nq:nx], iPhi.reshape(N, 2 * nc), iGam),
             row_scale=settings.row_scale_complementarity))
         # (17c) integral cross-complementarity, and (16) nonnegativity of each integral
         ncc = N_CC * nc
-        groups.append(LinearizedInequality('psi', N - 1, 3 * nc,
+        groups.append(LinearizedInequality('psi', N - 1, PSI_ROWS * nc,
                                            (iXm[1:, aug.cc], iXp[:-1, aug.cc], iS[:, None]),
                                            row_scale=settings.row_scale_complementarity))
         if settings.complementarity_endpoints:
@@ -193,7 +206,7 @@ class CitoProblem:
         self.groups = groups
         # fixed structural sparsity of every Jacobian block (derived in sparsity.py)
         self.groups = with_patterns(groups, group_patterns(self))
-        self._const = const
+        self._const = const          # {group: {term: constant Jacobian}}
 
         # (17a) objective: Σ_k Δ(cost state) = y_cost(N⁻) − y_cost(1⁺), plus final time.
         linear = np.zeros(layout.n)
@@ -231,42 +244,41 @@ class CitoProblem:
         return self._sub
 
     def linearize(self, zbar, delta):
+        """``scp.ScpProblem.linearize``: the ``GroupData`` of every linearized group at
+        ``(zbar, delta)``, from the one jitted kernel (``kernels.linearize_all``) evaluated with
+        this problem's ``params`` and mode variant."""
         t0 = time.perf_counter()
         b = self.layout.unpack(np.asarray(zbar, dtype=float))
-        out = self.kernels.linearize(self.params, b['Xm'], b['Xp'], b['U'], b['S'], b['Phi'],
-                                     b['Gam'], float(delta))
-        out = jax.device_get(out)
-        out.update(self._const)
-        self._fix_initial_nonpenetration(out)
-        finite = all(bool(np.all(np.isfinite(v))) for v in out.values())
-        data = {}
-        for key, arr in out.items():
-            group, item = key.split('/')
-            entry = data.setdefault(group, {'value': None, 'jac': {}})
-            if item == 'value':
-                entry['value'] = np.asarray(arr)
-            else:
-                entry['jac'][int(item)] = np.asarray(arr)
-        data = {g: GroupData(value=e['value'], jac=e['jac']) for g, e in data.items()}
+        out = jax.device_get(self.kernels.linearize(
+            self.params, self._mode_arrays, b['Xm'], b['Xp'], b['U'], b['S'], b['Phi'],
+            b['Gam'], float(delta)))
+        data = {g: GroupData(value=np.asarray(e['value']),
+                             jac={**{t: np.asarray(j) for t, j in enumerate(e['jac'])},
+                                  **self._const.get(g, {})})
+                for g, e in out.items()}
+        data = self._fix_initial_nonpenetration(data)
+        finite = all(bool(np.all(np.isfinite(a)))
+                     for d in data.values() for a in (d.value, *d.jac.values()))
         ms = 1e3 * (time.perf_counter() - t0)
         return Linearization(data=data, objective=self.objective,
                              timings={'linearize_ms': ms}, finite=finite)
 
-    def _fix_initial_nonpenetration(self, out):
+    def _fix_initial_nonpenetration(self, data):
         """The row −sd(q₁⁻) ≤ 0 of Θ at node 1 depends only on the given initial state (x₁⁻ is
         fixed by ``initial``), so it is data, not a constraint on the decisions: a start a few
         µm below the surface (rounded task files) would otherwise add a constant to J_ep that no
         iterate can remove, and Algorithm 1 would compare noise around that constant. The row is
         clamped to ``min(value, 0)`` with a zero Jacobian; the start's penetration is the task's
-        (``make_task``/verification report it)."""
-        rows = slice(4, None, 5)                      # row 5 of each contact: −sd ≤ 0
-        val = np.array(out['theta/value'])
+        (``make_task``/verification report it). Returns ``data`` with a new ``theta`` entry."""
+        rows = theta_rows(THETA_NONPENETRATION, self.model.n_contacts)
+        th = data['theta']
+        val = np.array(th.value)
         val[0, rows] = np.minimum(val[0, rows], 0.0)
-        out['theta/value'] = val
-        for key in ('theta/0', 'theta/1', 'theta/2', 'theta/3'):
-            jac = np.array(out[key])
-            jac[0, rows] = 0.0
-            out[key] = jac
+        jac = {}
+        for t, j in th.jac.items():
+            jac[t] = np.array(j)
+            jac[t][0, rows] = 0.0
+        return {**data, 'theta': GroupData(value=val, jac=jac)}
 
     def warmup(self, z=None):
         """Compile (or load from the persistent cache) the linearization, evaluating it at ``z``

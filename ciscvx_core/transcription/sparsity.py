@@ -34,7 +34,9 @@ import numpy as np
 
 from ..canonical import Term
 from .augmented import CC_GAMMA, CC_LAMBDA, CC_PHI, CC_RHO, CC_SD, N_CC, AugmentedLayout
-from .nodes import endpoint_pair_count
+from .nodes import (PSI_LAMBDA, PSI_PAIRS, PSI_RHO, PSI_ROWS, PSI_SD, THETA_CONE,
+                    THETA_NONPENETRATION, THETA_RESTITUTION, THETA_ROWS, THETA_SD, THETA_SLIP,
+                    endpoint_pair_count)
 
 TERRAIN_KINDS = ('flat', 'sinusoid')
 X, Z, TH = 0, 1, 2
@@ -225,29 +227,29 @@ def theta_pattern(model, aug=None, terrain_kind='sinusoid'):
     ix = _Index(model, terrain_kind)
     nq, nc = ix.nq, ix.nc
     rest = np.broadcast_to(np.asarray(model.restitution, dtype=float), (nc,))
-    t0 = np.zeros((5 * nc, 2 * nq), bool)
-    t1 = np.zeros((5 * nc, nq), bool)
-    t2 = np.zeros((5 * nc, 2 * nc), bool)
-    t3 = np.zeros((5 * nc, nc), bool)
+    t0 = np.zeros((THETA_ROWS * nc, 2 * nq), bool)
+    t1 = np.zeros((THETA_ROWS * nc, nq), bool)
+    t2 = np.zeros((THETA_ROWS * nc, 2 * nc), bool)
+    t3 = np.zeros((THETA_ROWS * nc, nc), bool)
     for i in range(nc):
-        r = 5 * i
+        r = THETA_ROWS * i
         pt, pn = 2 * i, 2 * i + 1
-        t0[r, ix.sd_q(i)] = True
-        t2[r, pn] = True
+        t0[r + THETA_SD, ix.sd_q(i)] = True
+        t2[r + THETA_SD, pn] = True
         qn, vn = ix.vel_cols(i, 'n')
-        t0[r + 1, qn] = True
+        t0[r + THETA_RESTITUTION, qn] = True
         if rest[i] != 0.0:
-            t0[r + 1, [nq + c for c in vn]] = True
-        t1[r + 1, vn] = True
-        t2[r + 1, pn] = True
+            t0[r + THETA_RESTITUTION, [nq + c for c in vn]] = True
+        t1[r + THETA_RESTITUTION, vn] = True
+        t2[r + THETA_RESTITUTION, pn] = True
         qt, vt = ix.vel_cols(i, 't')
-        t0[r + 2, qt] = True
-        t1[r + 2, vt] = True
-        t2[r + 2, [pt, pn]] = True
-        t3[r + 2, i] = True
-        t2[r + 3, [pt, pn]] = True
-        t3[r + 3, i] = True
-        t0[r + 4, ix.sd_q(i)] = True
+        t0[r + THETA_SLIP, qt] = True
+        t1[r + THETA_SLIP, vt] = True
+        t2[r + THETA_SLIP, [pt, pn]] = True
+        t3[r + THETA_SLIP, i] = True
+        t2[r + THETA_CONE, [pt, pn]] = True
+        t3[r + THETA_CONE, i] = True
+        t0[r + THETA_NONPENETRATION, ix.sd_q(i)] = True
     return {0: t0, 1: t1, 2: t2, 3: t3}
 
 
@@ -258,15 +260,14 @@ def psi_pattern(nc, with_dilation=True, cc_average=True):
     Rows of contact i: FB(Δφⁿ, Δsd), FB(Δφⁿ, Δ|λ|~), FB(Δγ, Δρ) of its own five states.
     """
     nc = int(nc)
-    p = np.zeros((3 * nc, N_CC * nc), bool)
+    p = np.zeros((PSI_ROWS * nc, N_CC * nc), bool)
     for i in range(nc):
-        r, c = 3 * i, N_CC * i
-        p[r, [c + CC_PHI, c + CC_SD]] = True
-        p[r + 1, [c + CC_PHI, c + CC_LAMBDA]] = True
-        p[r + 2, [c + CC_GAMMA, c + CC_RHO]] = True
+        r, c = PSI_ROWS * i, N_CC * i
+        for kind in (PSI_SD, PSI_LAMBDA, PSI_RHO):
+            p[r + kind, [c + cc for cc in PSI_PAIRS[kind]]] = True
     out = {0: p, 1: p.copy()}
     if with_dilation:
-        out[2] = np.full((3 * nc, 1), bool(cc_average))
+        out[2] = np.full((PSI_ROWS * nc, 1), bool(cc_average))
     return out
 
 
