@@ -101,7 +101,7 @@ class Refinement:
     letter per interval (F flight, S stick, L slide); ``used``: its iterate replaced Algorithm
     1's (only when it converged)."""
 
-    status: str
+    status: Outcome
     message: str
     iterations: int
     modes: tuple
@@ -172,9 +172,9 @@ def _refine(problem, res, callback=None, should_stop=None):
                          eps_px=float(s.refine_eps_px or s.eps_px))
     r2 = scp.solve(rp, res.z, ps, callback=scp.renumbered(callback, res.iterations),
                    should_stop=should_stop)
-    used = r2.status == scp.ScpStatus.CONVERGED
+    used = r2.status == Outcome.CONVERGED
     combined = scp.chain(res, r2, used, label='mode-fixed refinement')
-    return combined, Refinement(status=r2.status.value, message=r2.message,
+    return combined, Refinement(status=r2.status, message=r2.message,
                                 iterations=r2.iterations, modes=tuple(fix.describe()),
                                 used=used), compile_s
 

@@ -163,7 +163,7 @@ def run(args):
                   f'{_fmt(f.j_px, ".3e")}  J_ep {_fmt(f.j_ep, ".3e")}  cost {_fmt(f.cost, ".4g")}'
                   f'  {f.elapsed_s:7.2f} s', flush=True)
 
-        goal = convert.goal_from_task_dict(task_dict, request_id)
+        goal = convert.goal_from_task_file(task_dict, request_id)
         print(f'demo: sending goal {request_id}')
         t_goal = time.monotonic()
         sent = action.send_goal_async(PlanTrajectory.Goal(goal=goal),

@@ -377,27 +377,3 @@ def test_fill_robot_info_of_the_monopod():
 # ------------------------------------------------------------------------------------------------
 # deprecated names (kept until the nodes call the functions above)
 # ------------------------------------------------------------------------------------------------
-def test_deprecated_names_still_answer_as_before():
-    result = _fake_result()
-    msg = convert.result_to_plan(result, 'r', arrays={'ignored': True})
-    assert msg.status == Plan.STATUS_MAX_ITERATIONS
-    arrays = convert.plan_to_arrays(msg)
-    assert arrays['joint_names'] == ['rootx', 'rootz', 'rooty', 'knee']
-    assert arrays['terrain'] == {'kind': 'flat', 'amplitude': 0.0, 'wavelength': 1.0}
-    np.testing.assert_allclose(arrays['ctrl'], result.plan.ctrl)
-    old = convert.empty_plan('q', Plan.STATUS_CANCELED, ErrorCode.PREEMPTED, 'm', 'monopod')
-    new = convert.empty_plan('q', Outcome.PREEMPTED, 'm', 'monopod')
-    assert (old.status, old.status_text, old.error_code.value) == (
-        new.status, new.status_text, new.error_code.value)
-    assert convert.outcome('canceled', preempted=True) == (Plan.STATUS_CANCELED,
-                                                           ErrorCode.PREEMPTED)
-    assert convert.outcome('no such status')[1] == ErrorCode.UNKNOWN
-    assert convert.task_error_code('goal_outside_limits') == ErrorCode.GOAL_OUTSIDE_LIMITS
-    assert convert.task_error_code('no such code') == ErrorCode.UNKNOWN
-    d = convert.goal_to_task_dict(_goal())
-    assert d['solver'] == {'nodes': '7', 'friction': '0.8', 'eps_px': '1e-5'}
-    assert d['terrain'] == {'kind': 'flat'} and d['goal']['qvel'] is None
-    g = _goal(solver_overrides=[KeyValue(key='', value='1')])
-    with pytest.raises(convert.OverrideError, match='empty key'):
-        convert.goal_to_task_dict(g)
-    assert convert.goal_from_task_dict({'robot': 'monopod'}).robot == 'monopod'

@@ -297,15 +297,6 @@ def test_robot_info_service(ros, client_factory):
     assert info.torque_max[0] == pytest.approx(100.0)
 
 
-def test_robot_info_is_built_from_the_robot_model_alone():
-    from ciscvx_core.pipeline import robot_model
-    from ciscvx_ros.planner.robot_info import robot_info
-    info = robot_info(robot_model('monopod'))
-    assert info.success and list(info.joint_names) == ['rootx', 'rootz', 'rooty', 'knee']
-    assert list(info.joint_range_max[:3]) == [math.inf] * 3 and info.joint_range_max[3] > 0
-    assert len(info.torque_min) == len(info.actuator_names) == 1
-
-
 def wait_feedback(ros, out, n=1, timeout=60.0):
     assert ros.wait_for(lambda: len(out['feedback']) >= n, timeout), 'no feedback'
 

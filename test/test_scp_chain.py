@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from ciscvx_core import scp
-from ciscvx_core.scp import IterationRecord, ScpResult, ScpStatus
+from ciscvx_core.outcome import Outcome
+from ciscvx_core.scp import IterationRecord, ScpResult
 
 
 def _records(n, delta):
@@ -24,7 +25,7 @@ def _result(status, n, *, z, delta, best, phase, message, t=1.0):
 
 @pytest.fixture
 def first():
-    return _result(ScpStatus.CONVERGED, 3, z=[1.0, 2.0], delta=1e-3, best=3,
+    return _result(Outcome.CONVERGED, 3, z=[1.0, 2.0], delta=1e-3, best=3,
                    phase={'linearize': 2.0, 'solve': 5.0}, message='first converged', t=2.0)
 
 
@@ -34,7 +35,7 @@ def _second(status, n=2, message='second'):
 
 
 def test_chain_sums_iterations_times_and_phases_and_renumbers_the_second_history(first):
-    second = _second(ScpStatus.CONVERGED)
+    second = _second(Outcome.CONVERGED)
     out = scp.chain(first, second, used=True)
     assert out.iterations == 5
     assert [r.iteration for r in out.history] == [1, 2, 3, 4, 5]
@@ -46,15 +47,15 @@ def test_chain_sums_iterations_times_and_phases_and_renumbers_the_second_history
 
 
 def test_chain_takes_the_iterate_and_figures_of_the_used_run(first):
-    second = _second(ScpStatus.CONVERGED)
+    second = _second(Outcome.CONVERGED)
     used = scp.chain(first, second, used=True, label='refinement')
     np.testing.assert_array_equal(used.z, second.z)
     assert (used.delta, used.J_px, used.J_ep, used.cost) == (
         second.delta, second.J_px, second.J_ep, second.cost)
     assert used.best_iteration == 3 + 2
-    assert used.status == ScpStatus.CONVERGED
+    assert used.status == Outcome.CONVERGED
     assert used.message == 'first converged; refinement second'
-    kept = scp.chain(first, _second(ScpStatus.MAX_ITERATIONS), used=False)
+    kept = scp.chain(first, _second(Outcome.MAX_ITERATIONS), used=False)
     np.testing.assert_array_equal(kept.z, first.z)
     assert (kept.delta, kept.J_px, kept.J_ep, kept.cost) == (
         first.delta, first.J_px, first.J_ep, first.cost)
@@ -62,22 +63,22 @@ def test_chain_takes_the_iterate_and_figures_of_the_used_run(first):
 
 
 def test_chain_status_a_cancel_of_the_second_run_wins_else_the_first_runs(first):
-    canceled = scp.chain(first, _second(ScpStatus.CANCELED, 1, 'canceled after 1'), used=False)
-    assert canceled.status == ScpStatus.CANCELED and canceled.message == 'canceled after 1'
+    canceled = scp.chain(first, _second(Outcome.CANCELED, 1, 'canceled after 1'), used=False)
+    assert canceled.status == Outcome.CANCELED and canceled.message == 'canceled after 1'
     np.testing.assert_array_equal(canceled.z, first.z)
-    for status in (ScpStatus.MAX_ITERATIONS, ScpStatus.TIME_LIMIT,
-                   ScpStatus.SUBPROBLEM_FAILED, ScpStatus.NUMERICAL_ERROR):
+    for status in (Outcome.MAX_ITERATIONS, Outcome.TIME_LIMIT,
+                   Outcome.SUBPROBLEM_FAILED, Outcome.NUMERICAL_ERROR):
         out = scp.chain(first, _second(status, message=status.value), used=False)
-        assert out.status == ScpStatus.CONVERGED and out.message == 'first converged', status
+        assert out.status == Outcome.CONVERGED and out.message == 'first converged', status
 
 
 def test_chain_of_a_second_run_without_iterations(first):
-    empty = ScpResult(status=ScpStatus.CANCELED, message='canceled before any', iterations=0,
+    empty = ScpResult(status=Outcome.CANCELED, message='canceled before any', iterations=0,
                       z=first.z, history=[], delta=first.delta, J_px=np.nan, J_ep=np.nan,
                       cost=np.nan, solve_time_s=0.0, phase_ms={}, best_iteration=0)
     out = scp.chain(first, empty, used=False)
     assert out.iterations == 3 and len(out.history) == 3
-    assert out.phase_ms == first.phase_ms and out.status == ScpStatus.CANCELED
+    assert out.phase_ms == first.phase_ms and out.status == Outcome.CANCELED
 
 
 def test_renumbered_shifts_each_record_and_keeps_none():

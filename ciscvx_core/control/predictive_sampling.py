@@ -355,7 +355,7 @@ class PlanReference:
     @classmethod
     def from_arrays(cls, arrays, gear=None):
         """From a mapping with ``t, qpos, qvel, ctrl, tau`` (``solution.npz``,
-        ``io.outputs.solution_arrays``); without ``tau``, ``gear * ctrl`` (needs ``gear``)."""
+        ``io.outputs.npz_arrays``); without ``tau``, ``gear * ctrl`` (needs ``gear``)."""
         if arrays.get('tau') is None:
             if gear is None:
                 raise ValueError('the plan has no tau: pass the actuator gears')

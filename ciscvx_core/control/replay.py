@@ -44,7 +44,8 @@ class ReplaySim:
 
     Reads ``plan.joint_names`` (nq,), ``actuator_names`` (nu,) (empty: not checked),
     ``contact_names`` (nc,), ``t`` (M,), ``qpos`` (M, nq), ``qvel`` (M, nv), ``ctrl`` (M, nu) and
-    ``tau`` (M, nu) (``None``: ``ctrl · gear`` of the MJCF). Raises :class:`ReplayError` when the
+    ``tau`` (M, nu) (``None``: ``ctrl · gear`` of the MJCF; a ``ctrl`` of None: the actuated
+    joints' ``effort`` through the gear). Raises :class:`ReplayError` when the
     plan does not match the MJCF. ``step()`` advances one timestep and returns None, or a string
     when the simulation diverged; :meth:`errors` gives the tracking errors at the current time.
     """
@@ -72,6 +73,13 @@ class ReplaySim:
         self.act_qadr = m.jnt_qposadr[self.act_joint]
         self.act_dadr = m.jnt_dofadr[self.act_joint]
         self.gear = np.array(m.actuator_gear[:, 0], dtype=float)
+        if plan.ctrl is None:   # a plan with joint efforts only (N m): through the gear
+            effort = plan.effort
+            if effort is None or np.shape(effort) != (len(plan.t), m.nq):
+                raise ReplayError(f'plan has no ctrl and efforts of shape {np.shape(effort)} '
+                                  f'for the {m.nq} MJCF joints')
+            plan = plan.replace(ctrl=np.asarray(effort, dtype=float)[:, self.act_qadr]
+                                / self.gear)
         ctrl = np.asarray(plan.ctrl, dtype=float)
         if ctrl.shape != (len(plan.t), m.nu):
             raise ReplayError(f'ctrl has shape {ctrl.shape}, the MJCF needs ({len(plan.t)}, '

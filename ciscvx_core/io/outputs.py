@@ -106,8 +106,3 @@ def write_outputs(result, out_dir, figures=True):
         from ..plots import write_figures
         paths += write_figures(out_dir, result.plan, result.history)
     return paths
-
-
-def solution_arrays(result):
-    """Deprecated (use :func:`npz_arrays` of ``result.plan``): the arrays of ``solution.npz``."""
-    return npz_arrays(result.plan)

@@ -5,11 +5,10 @@ from .homotopy import (BISECT, HOLD, SHRINK, DeltaUpdate, HomotopyHistory, next_
 from .loop import (Linearization, ScpProblem, ScpState, cancel, init, result, solve, step)
 from .recorder import RecordedLinearization, RecordingProblem
 from .result import IterationRecord, ScpResult
-from .status import ScpStatus   # deprecated alias of ciscvx_core.outcome.Outcome
 
 __all__ = [
     'ScpProblem', 'Linearization', 'ScpState', 'init', 'step', 'solve', 'cancel', 'result',
-    'IterationRecord', 'ScpResult', 'ScpStatus', 'HomotopyHistory', 'DeltaUpdate',
+    'IterationRecord', 'ScpResult', 'HomotopyHistory', 'DeltaUpdate',
     'next_delta', 'should_continue', 'run_scripted', 'BISECT', 'HOLD', 'SHRINK',
     'RecordingProblem', 'RecordedLinearization', 'chain', 'renumbered',
 ]

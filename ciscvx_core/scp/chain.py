@@ -7,8 +7,8 @@ fixed-δ run from its converged iterate. A caller sees one iteration count, one 
 import dataclasses
 from typing import Callable, Optional
 
+from ..outcome import Outcome
 from .result import IterationRecord, ScpResult
-from .status import ScpStatus
 
 
 def renumbered(callback: Optional[Callable[[IterationRecord], None]], offset: int):
@@ -37,7 +37,7 @@ def chain(first: ScpResult, second: ScpResult, used: bool,
       ``'<first's>; <label> <second's>'`` when ``second`` is used; else ``first``'s.
     """
     n1 = first.iterations
-    cancel = second.status == ScpStatus.CANCELED
+    cancel = second.status == Outcome.CANCELED
     status = second.status if cancel else first.status
     message = second.message if status != first.status else first.message
     if used:

@@ -3,14 +3,13 @@
 * :mod:`.node` — ``PlannerNode``, the ROS adapter: parameters, publishers, the action server and
   the service, goal validation and answers;
 * :mod:`.scheduler` — the rclpy-free goal scheduler (policy, queue, cancel, preempt, close, one
-  worker thread) and the per-goal time-limit rule;
-* :mod:`.robot_info` — the ``GetRobotInfo`` answer of a robot model.
+  worker thread) and the per-goal time-limit rule.
 
 The node's names load on first use, so that ``planner.scheduler`` imports without rclpy.
 """
 from .scheduler import GOAL_POLICIES, capped_time_limit  # noqa: F401
 
-_NODE_NAMES = ('PlannerNode', 'output_folder', 'main', 'SCHEDULE_ANSWERS')
+_NODE_NAMES = ('PlannerNode', 'output_folder', 'main')
 __all__ = list(_NODE_NAMES) + ['GOAL_POLICIES', 'capped_time_limit']
 
 

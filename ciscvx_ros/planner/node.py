@@ -5,7 +5,7 @@ both go the same way: validation (``GoalState`` -> ``Task`` + ``SolverSettings``
 ``ErrorCode`` when it fails), the :class:`~.scheduler.Scheduler` (goal policy, queue, one worker
 thread), one solve, and the outputs ``~/plan`` (Plan) and ``~/joint_trajectory``
 (JointTrajectory), transient local. The service ``~/get_robot_info`` answers from
-:func:`~.robot_info.robot_info`.
+``convert.fill_robot_info``.
 
 Threading: executor callbacks never solve. For the action, the accepted-goal callback validates
 and submits; the goal stays ACCEPTED (and occupies no executor thread) while it waits; the
@@ -39,18 +39,7 @@ from ciscvx_core.outcome import Outcome
 
 from .. import convert, params, qos
 from ..spin import spin_node
-from .robot_info import robot_info
 from .scheduler import GOAL_POLICIES, Job, Scheduler, capped_time_limit
-
-# LEAD: replace by convert's one Outcome -> (Plan.STATUS_*, ErrorCode) mapping when merging.
-#: How a goal that the scheduler ended without a solve is answered.
-SCHEDULE_ANSWERS = {
-    Outcome.BUSY: (Plan.STATUS_INVALID_GOAL, ErrorCode.BUSY),
-    Outcome.PREEMPTED: (Plan.STATUS_CANCELED, ErrorCode.PREEMPTED),
-    Outcome.CANCELED: (Plan.STATUS_CANCELED, ErrorCode.CANCELED),
-    Outcome.SHUTDOWN: (Plan.STATUS_CANCELED, ErrorCode.CANCELED),
-    Outcome.INTERNAL_ERROR: (Plan.STATUS_NUMERICAL_ERROR, ErrorCode.UNKNOWN),
-}
 
 
 def output_folder(output_dir, request_id):
@@ -216,25 +205,19 @@ class PlannerNode(Node):
 
     # -------------------------------------------------------------------------------- validation
     def _validate(self, job):
-        """Fill ``job.task/settings/model``; returns None, or (ErrorCode, message)."""
-        from ciscvx_core.io.tasks import task_from_dict
+        """Fill ``job.task/settings/model``; returns None, or (Outcome, message)."""
         from ciscvx_core.pipeline import robot_model
         from ciscvx_core.transcription.task import TaskError
         try:
             with self._lock:
                 base = self._base_settings
-            task, settings, model = task_from_dict(convert.goal_to_task_dict(job.goal),
-                                                   robot_model, base)
-        except convert.OverrideError as exc:
-            return ErrorCode.INVALID_SOLVER_OVERRIDE, convert.short(exc)
+            task, settings, model = convert.task_from_goal(job.goal, robot_model, base)
         except TaskError as exc:
-            return convert.task_error_code(exc.code), convert.short(exc.message)
-        except (ValueError, TypeError, ArithmeticError) as exc:
-            return ErrorCode.UNKNOWN, convert.short(f'invalid goal: {exc}')
+            return exc.code, convert.short(exc.message)
         except Exception as exc:   # a validation bug must still answer the goal, and say so
             self.get_logger().error(f'{convert.short(job.request_id, 80)}: validation raised '
                                     f'{exc!r}\n{traceback.format_exc()}')
-            return ErrorCode.UNKNOWN, convert.short(f'cannot validate the goal: {exc!r}')
+            return Outcome.INTERNAL_ERROR, convert.short(f'cannot validate the goal: {exc!r}')
         limit = capped_time_limit(base.time_limit_s, settings.time_limit_s)
         job.task, job.settings, job.model = task, settings.replace(time_limit_s=limit), model
         return None
@@ -245,16 +228,18 @@ class PlannerNode(Node):
         (ErrorCode, message) of its answer."""
         err = self._validate(job)
         if err is not None:
-            self._answer(job, self._unsolved(job, *err, Plan.STATUS_INVALID_GOAL))
-            return err
+            self._answer(job, self._unsolved(job, *err))
+            return job.answer.error_code.value, err[1]
         if self.scheduler.submit(job) is not None:
             return job.answer.error_code.value, job.answer.error_msg
         return None
 
-    def _unsolved(self, job, code, message, plan_status):
-        plan = convert.empty_plan(job.request_id, plan_status, code, message, job.goal.robot,
+    def _unsolved(self, job, outcome, message):
+        """The action result of a goal that ends without a solve (``outcome`` says why)."""
+        plan = convert.empty_plan(job.request_id, outcome, message,
+                                  convert.short(job.goal.robot, 80),
                                   self.get_clock().now().to_msg())
-        return PlanTrajectory.Result(error_code=ErrorCode(value=code), error_msg=message,
+        return PlanTrajectory.Result(error_code=plan.error_code, error_msg=message,
                                      planning_time_s=time.monotonic() - job.received, plan=plan)
 
     def _on_job_done(self, job):
@@ -262,8 +247,7 @@ class PlannerNode(Node):
         if job.outcome is None:
             self._answer(job, job.result)
             return
-        plan_status, code = SCHEDULE_ANSWERS[job.outcome]   # INTERNAL_ERROR: logged there
-        self._answer(job, self._unsolved(job, code, convert.short(job.message), plan_status))
+        self._answer(job, self._unsolved(job, job.outcome, convert.short(job.message)))
 
     def _answer(self, job, result):
         job.answer = result
@@ -285,7 +269,6 @@ class PlannerNode(Node):
     # -------------------------------------------------------------------------------- the solve
     def _solve(self, job):
         """The scheduler's ``solve_fn``: solve, publish, write the files; the action result."""
-        from ciscvx_core.io.outputs import solution_arrays
         from ciscvx_core.pipeline import solve
         log = self.get_logger()
         log.info(f'{job.request_id}: solving {job.task.robot} on {job.task.terrain.kind} '
@@ -307,10 +290,8 @@ class PlannerNode(Node):
         t0 = time.perf_counter()
         result = solve(job.task, job.settings, model=job.model, callback=feedback,
                        should_stop=job.should_stop)
-        plan = convert.result_to_plan(result, job.request_id,
-                                      stamp=self.get_clock().now().to_msg(),
-                                      frame_id=self._param('frame_id'),
-                                      preempted=job.preempted, arrays=solution_arrays(result))
+        plan = convert.plan_to_msg(result, job.request_id, stamp=self.get_clock().now().to_msg(),
+                                   frame_id=self._param('frame_id'), preempted=job.preempted)
         self._plan_pub.publish(plan)
         self._traj_pub.publish(plan.joint_trajectory)
         self.solves += 1
@@ -367,9 +348,8 @@ class PlannerNode(Node):
             if job is None:
                 goal_handle.execute()
             elif not job.answered.is_set():
-                self._answer(job, self._unsolved(job, ErrorCode.UNKNOWN,
-                                                 f'internal error: {exc!r}',
-                                                 Plan.STATUS_INVALID_GOAL))
+                self._answer(job, self._unsolved(job, Outcome.INTERNAL_ERROR,
+                                                 f'internal error: {exc!r}'))
 
     def _on_cancel(self, goal_handle):
         try:
@@ -423,12 +403,12 @@ class PlannerNode(Node):
             from ciscvx_core.robots import ROBOT_NAMES
             if request.robot not in ROBOT_NAMES:
                 response.success = False
-                response.message = (f'unknown robot {request.robot!r}; known: '
-                                    f'{", ".join(ROBOT_NAMES)}')
+                response.message = (f'unknown robot {convert.short(request.robot, 80)!r}; '
+                                    f'known: {", ".join(ROBOT_NAMES)}')
                 return response
             with self._lock:
                 base = self._base_settings
-            return robot_info(robot_model(request.robot, base))
+            return convert.fill_robot_info(response, robot_model(request.robot, base))
         except Exception as exc:
             response.success = False
             response.message = f'internal error: {exc!r}'

@@ -15,48 +15,18 @@ import time
 import traceback
 
 import mujoco
-import numpy as np
 from ciscvx_interfaces.msg import Plan, TrackingState
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ciscvx_core import plan as core_plan
 from ciscvx_core.control import MODES, FrameRecorder, ReplayError, ReplaySim, resolve_mjcf
-from ciscvx_core.dynamics.terrain import terrain_from_dict
 from ciscvx_core.io.paths import safe_name
 
 from .. import convert, params, qos
 from ..convert import PlanError
 from ..spin import spin_node
-
-
-# LEAD: replace by ``convert.plan_from_msg(msg)`` (branch datapath) when merging; the model
-# argument then goes (that function fills tau and ctrl without the MJCF).
-def _plan_from_message(msg, model):
-    """The core Plan of a ``Plan`` message (via ``convert.plan_to_arrays``, which raises
-    PlanError for an inconsistent message). Fields the message does not carry are None; a plan
-    without ctrl gets its efforts through the gear; ``tau = ctrl · gear`` of ``model``."""
-    a = convert.plan_to_arrays(msg)
-    gear = np.asarray(model.actuator_gear[:, 0], dtype=float)
-    ctrl = a['ctrl']
-    if ctrl is None:   # efforts (N m) of the actuated joints through the gear
-        if a['effort'].shape[1] != model.nq:
-            raise PlanError(f'plan has no ctrl and {a["effort"].shape[1]} joint efforts for the '
-                            f'{model.nq} MJCF joints')
-        ctrl = a['effort'][:, model.jnt_qposadr[model.actuator_trnid[:, 0]]] / gear
-    try:
-        terrain = terrain_from_dict(a['terrain'])
-    except (TypeError, ValueError) as exc:
-        raise PlanError(f'plan terrain {a["terrain"]!r}: {exc}')
-    return core_plan.Plan(
-        robot=a['robot'], mjcf_path=a['mjcf_path'], terrain=terrain,
-        joint_names=tuple(a['joint_names']), actuator_names=tuple(a['actuator_names']),
-        contact_names=tuple(a['contact_names']), t_nodes=None, t=a['t'], qpos=a['qpos'],
-        qvel=a['qvel'], ctrl=ctrl, tau=ctrl * gear if ctrl.shape[-1:] == gear.shape else None,
-        contact_force=None, contact_impulse=None, sd=None, xmax=None, contact_mode=None,
-        impact=None)
 
 
 class TrackerNode(Node):
@@ -191,7 +161,7 @@ class TrackerNode(Node):
                                 'replay_invalid is false')
         try:
             model = self._model(resolve_mjcf(plan.mjcf_path, plan.robot))
-            sim = ReplaySim(model, _plan_from_message(plan, model), self._param('mode'),
+            sim = ReplaySim(model, convert.plan_from_msg(plan), self._param('mode'),
                             self._param('kp'), self._param('kd'), sampler=self._sampler_config())
         except (PlanError, ReplayError) as exc:
             return self._reject(plan, str(exc))
@@ -201,7 +171,7 @@ class TrackerNode(Node):
             return self._reject(plan, f'plan lasts {sim.duration:.3g} s, more than '
                                 f'max_duration_s = {self._param("max_duration_s")}')
         terrain = sim.plan.terrain
-        if terrain.kind != 'flat':
+        if terrain is not None and terrain.kind != 'flat':
             log.warning(f'plan {plan.request_id!r} is for terrain {terrain}: the MJCF floor is '
                         'flat, so the replay does not model it')
         if not plan.valid:
