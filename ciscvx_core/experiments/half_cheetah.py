@@ -120,7 +120,7 @@ def run_tracking(model, plan, seed, sampler=None, weights=None, duration_s=DURAT
     the plan at the env steps."""
     cfg = SamplerConfig(frame_skip=FRAME_SKIP, seed=seed, nthread=nthread,
                         **(sampler or TRACKING_SAMPLER))
-    ref = PlanReference(plan.t, plan.qpos, plan.qvel, plan.ctrl, plan.tau)
+    ref = PlanReference(plan)
     tracker = PlanTracker(model, ref, cfg, weights=weights)
     try:
         metrics, trace = _closed_loop(lambda s, d: tracker.control(s, d.qacc_warmstart),
