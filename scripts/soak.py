@@ -3,6 +3,7 @@
 
     .venv/bin/python scripts/soak.py --duration 240                 # planner in a subprocess
     .venv/bin/python scripts/soak.py --duration 60 --planner inprocess
+    .venv/bin/python scripts/soak.py --result-timeout 30 --json benchmarks/results/soak.json
 
 Each client thread loops until the deadline, sending one of: a valid small goal (monopod, 5 nodes,
 a few SCP iterations), a malformed goal (from a fixed, seeded set of bad fields), a long goal that
@@ -16,8 +17,11 @@ goal must be answered within ``--answer-timeout``; the answer is checked against
 * crashed: the planner died (its process exited, or it stopped answering ``get_robot_info``).
 
 RSS of the planner process is sampled every ``--sample-s`` seconds. A JSON report goes to
-``--report``. Traffic stays on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a private
-ROS_DOMAIN_ID). Every loop is bounded by the deadline and ``--max-goals``.
+``--report`` (with the RSS samples and failure texts); ``--json FILE`` also writes the run's
+figures alone (settings, counts, codes, crash, RSS at start/end/max), the file whose numbers the
+docs show (``benchmarks/results/soak.json``). Traffic stays on this host
+(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a private ROS_DOMAIN_ID). Every loop is bounded by the
+deadline and ``--max-goals``.
 """
 import argparse
 import json
@@ -332,6 +336,28 @@ def health(ros, node, timeout=10.0):
     return ros.wait(fut.done, timeout) and fut.result() is not None and fut.result().success
 
 
+def write_figures(path, args, report):
+    """The soak's figures as JSON: the settings of the run, what was sent and answered, the
+    error codes seen, whether the planner crashed, and its RSS (MiB) at start, end and max."""
+    rss = report['rss_mib']
+    c = report['counts']
+    growth = (None if rss['start'] is None or rss['end'] is None or not c['sent']
+              else round(1024.0 * (rss['end'] - rss['start']) / c['sent'], 2))
+    figures = dict(
+        settings=dict(duration_s=args.duration, planner=args.planner, clients=args.clients,
+                      policy=args.policy, queue_size=args.queue_size,
+                      result_timeout_s=args.result_timeout, answer_timeout_s=args.answer_timeout,
+                      max_goals=args.max_goals, seed=args.seed, solver=dict(SOLVER),
+                      cores=os.cpu_count()),
+        duration_s=report['duration_s'], startup_s=report['startup_s'], counts=c,
+        by_kind=report['by_kind'], codes=report['codes'], crashed=report['crashed'],
+        crash_reason=report['crash_reason'], planner_exit_code=report['planner_exit_code'],
+        rss_mib=rss, rss_growth_kib_per_goal=growth)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, 'w') as f:
+        json.dump(figures, f, indent=1, sort_keys=True)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     p.add_argument('--duration', type=float, default=240.0, help='seconds of traffic')
@@ -346,6 +372,8 @@ def main(argv=None):
     p.add_argument('--sample-s', type=float, default=10.0)
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--report', default=os.path.join(REPO, 'out', 'soak', 'report.json'))
+    p.add_argument('--json', default=None, metavar='FILE',
+                   help="write the run's figures (no time series) to FILE")
     args = p.parse_args(argv)
     import psutil
     from ciscvx_core.pipeline import robot_model
@@ -432,6 +460,8 @@ def main(argv=None):
                      max=max(rss) if rss else None), samples=samples)
     with open(args.report, 'w') as f:
         json.dump(report, f, indent=1)
+    if args.json:
+        write_figures(args.json, args, report)
     c = tally.counts
     print(f'[soak] {report["duration_s"]:.0f} s, {c["sent"]} action goals + {c["topic"]} topic '
           f'goals: answered {c["answered"]}, failed {c["failed"]}, crashed {int(crashed)}'

@@ -1,0 +1,442 @@
+#!/usr/bin/env python3
+"""Render the result tables of README.md, docs/*.md and benchmarks/README.md from the JSON files
+under benchmarks/results/, so that a table and the run it shows cannot disagree.
+
+    python scripts/render_tables.py            # rewrite every table in place
+    python scripts/render_tables.py --check    # exit 1, naming each table that is out of date
+    python scripts/render_tables.py --root DIR # another checkout (the tests use a copy)
+
+A table sits in a document between two markers, ``<!-- table:NAME -->`` and ``<!-- /table -->``;
+everything between them belongs to this script. ``NAME`` is a key of :data:`TABLES`, whose spec
+gives the rows (one JSON file each, with a label), the columns (a header, a dotted key path into
+the file or a function of it, and a format) and the command that wrote the files. A table whose
+files are not all committed renders as one sentence saying which file is missing and how to make
+it; a key missing from a committed file is an error (exit 2), never a blank cell.
+
+Exit status: 0 up to date (or rewritten), 1 ``--check`` found a table that differs, 2 a spec or
+marker error (unknown table name, unterminated marker, missing key, a spec placed nowhere).
+"""
+import argparse
+import difflib
+import glob
+import json
+import math
+import os
+import re
+import sys
+from dataclasses import dataclass
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RESULTS = os.path.join('benchmarks', 'results')
+DOCS = ('README.md', os.path.join('docs', '*.md'), os.path.join('benchmarks', 'README.md'))
+BEGIN = re.compile(r'<!-- table:([A-Za-z0-9_-]+) -->')
+END = '<!-- /table -->'
+
+
+class SpecError(Exception):
+    """A table spec or a marker that cannot be rendered (exit status 2)."""
+
+
+# ------------------------------------------------------------------------------------------------
+# formats: value -> cell text
+# ------------------------------------------------------------------------------------------------
+def _finite(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def fixed(digits):
+    """``12.34`` with ``digits`` decimals."""
+    return lambda v: f'{v:.{digits}f}' if _finite(v) else str(v)
+
+
+def sig(digits):
+    """``digits`` significant digits, exponent as ``e-6`` (no padding zero)."""
+    def fmt(v):
+        if not _finite(v):
+            return str(v)
+        text = f'{v:.{digits}g}'
+        return re.sub(r'e([+-])0*(\d)', lambda m: 'e' + m.group(1).replace('+', '') + m.group(2),
+                      text)
+    return fmt
+
+
+def scaled(factor, digits):
+    """``v * factor`` with ``digits`` decimals (e.g. m -> mm)."""
+    return lambda v: f'{v * factor:.{digits}f}' if _finite(v) else str(v)
+
+
+def integer(v):
+    return str(int(v)) if _finite(v) else str(v)
+
+
+def code(v):
+    return f'`{v}`'
+
+
+def codes(v):
+    return ', '.join(f'`{x}`' for x in v) if v else '–'
+
+
+def yes_no(v):
+    return 'yes' if v else 'no'
+
+
+def text(v):
+    return '–' if v is None else str(v)
+
+
+def percent(digits=0):
+    return lambda v: f'{100.0 * v:.{digits}f} %' if _finite(v) else str(v)
+
+
+# ------------------------------------------------------------------------------------------------
+# values derived from a file (a column's key may be one of these instead of a dotted path)
+# ------------------------------------------------------------------------------------------------
+def refinement_iterations(d):
+    """SCP iterations of the mode-fixed refinement (0 when it did not run)."""
+    return (d.get('refinement') or {}).get('iterations') or 0
+
+
+def algorithm1_iterations(d):
+    """``iterations`` counts Algorithm 1 and the refinement together (summary.json)."""
+    return d['iterations'] - refinement_iterations(d)
+
+
+def iterations_split(d):
+    return f'{algorithm1_iterations(d)} + {refinement_iterations(d)}'
+
+
+def clarabel_share(d):
+    """Clarabel's share of the SCP phases (linearize, canonicalize, solve, other)."""
+    ph = d['phase_ms']
+    total = sum(ph[k] for k in ('linearize', 'canonicalize', 'solve', 'other'))
+    return ph['solve'] / total
+
+
+def contact_modes(d):
+    """The refinement's modes per contact (F flight, S stick, L slide), else '–'."""
+    return (d.get('refinement') or {}).get('modes') or []
+
+
+def impacts(d):
+    return sum(sum(row) for row in d['impacts'])
+
+
+def code_counts(v):
+    """``{name: count}`` as '`NAME` count, ...' (most frequent first)."""
+    return ', '.join(f'`{k}` {n}' for k, n in sorted(v.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def answered_of_sent(d):
+    c = d['counts']
+    return f"{c['answered']} / {c['sent']}"
+
+
+# ------------------------------------------------------------------------------------------------
+# specs
+# ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Column:
+    header: str
+    key: object            # dotted path ('verification.max_penetration', 'a.0') or d -> value
+    fmt: object = text     # value -> cell text
+
+
+@dataclass(frozen=True)
+class Table:
+    rows: tuple            # ((label, path under benchmarks/results/), ...)
+    columns: tuple         # (Column, ...)
+    command: str           # how the files were written (shown under the table)
+    label: str = 'run'     # header of the label column
+    transpose: bool = False    # one row per column spec, one column per file
+    note: str = ''         # a sentence after the table (no figures in it)
+    missing: str = ''      # a sentence shown while a file is not committed
+    placeholder_keys: bool = False   # key names are guesses: refused once the files exist
+
+
+SOLVE_CMD = ('python -m ciscvx_core solve --task config/TASK.yaml --out DIR --no-figures '
+             '--quiet')
+SHIPPED_TASKS = ('monopod_reduced', 'monopod_flat', 'biped_sinusoid')
+
+
+def _solve_rows():
+    return tuple((f'`config/{t}.yaml`', f'solve/{t}/summary.json') for t in SHIPPED_TASKS)
+
+
+TABLES = {
+    # README.md: one row per shipped task solve
+    'solves': Table(
+        rows=_solve_rows(), label='task', command=SOLVE_CMD,
+        columns=(
+            Column('status', 'status', code),
+            Column('SCP iterations (Alg. 1 + refinement)', iterations_split),
+            Column('solve [s]', 'solve_time_s', fixed(1)),
+            Column('compile [s]', 'compile_time_s', fixed(1)),
+            Column('torque cost [N²m²s]', 'torque_cost', fixed(1)),
+            Column('final time [s]', 'final_time_s', fixed(3)),
+            Column('cross-compl.', 'verification.max_complementarity', sig(2)),
+            Column('defect', 'verification.max_shooting_defect', sig(2)),
+            Column('penetration [mm]', 'verification.max_penetration', scaled(1e3, 2)),
+            Column('verified', 'verification.passed', yes_no),
+        )),
+    # docs/solver.md: where the time of each solve goes, and what the solve found
+    'solve_phases': Table(
+        rows=_solve_rows(), label='task', command=SOLVE_CMD,
+        columns=(
+            Column('nodes', 'settings.nodes', integer),
+            Column('substeps', 'settings.substeps', integer),
+            Column('RK order', 'settings.integrator_order', integer),
+            Column('Clarabel [s]', 'phase_ms.solve', scaled(1e-3, 1)),
+            Column('linearize [s]', 'phase_ms.linearize', scaled(1e-3, 1)),
+            Column('canonicalize [s]', 'phase_ms.canonicalize', scaled(1e-3, 1)),
+            Column('other [s]', 'phase_ms.other', scaled(1e-3, 1)),
+            Column('Clarabel share', clarabel_share, percent(0)),
+            Column('verify [s]', 'phase_ms.verify', scaled(1e-3, 1)),
+            Column('contact modes (refinement)', contact_modes, codes),
+            Column('impulses (node × contact)', impacts, integer),
+        )),
+    # docs/method.md: every continuous-time check with its tolerance and the shipped solves
+    'verification': Table(
+        rows=_solve_rows(), label='task', command=SOLVE_CMD, transpose=True,
+        columns=(
+            Column('shooting defect', 'verification.max_shooting_defect', sig(2)),
+            Column('tolerance `tol_defect`', 'settings.tol_defect', sig(2)),
+            Column('joint drift [m]', 'verification.max_joint_drift', sig(2)),
+            Column('tolerance `tol_joint_drift`', 'settings.tol_joint_drift', sig(2)),
+            Column('penetration [mm]', 'verification.max_penetration', scaled(1e3, 2)),
+            Column('tolerance `tol_penetration`', 'settings.tol_penetration', scaled(1e3, 2)),
+            Column('cross-complementarity', 'verification.max_complementarity', sig(2)),
+            Column('tolerance `tol_complementarity`', 'settings.tol_complementarity', sig(2)),
+            Column('friction cone [N]', 'verification.max_friction_cone', sig(2)),
+            Column('goal distance', 'verification.goal_distance', sig(2)),
+            Column('tolerance `tol_goal`', 'settings.tol_goal', sig(2)),
+            Column('loaded lift [mm] (reported)', 'verification.max_loaded_lift',
+                   scaled(1e3, 2)),
+            Column('loaded slip [mm/s] (reported)', 'verification.max_loaded_slip',
+                   scaled(1e3, 1)),
+            Column('verification substeps', 'settings.verify_substeps', integer),
+            Column('passed', 'verification.passed', yes_no),
+        )),
+    # docs/method.md: the JAX dynamics against MuJoCo.
+    # PLACEHOLDER KEYS: `check-dynamics --json FILE` is being added elsewhere; the key names below
+    # (those of dynamics.check.CheckReport) are guesses until its files are committed. Replace
+    # them with the real names and set placeholder_keys=False.
+    'dynamics': Table(
+        rows=tuple((f'`{r}`', f'dynamics/{r}.json')
+                   for r in ('monopod', 'biped', 'half_cheetah')),
+        label='robot', placeholder_keys=True,
+        command=('python -m ciscvx_core check-dynamics --robot ROBOT --json '
+                 'benchmarks/results/dynamics/ROBOT.json'),
+        columns=(
+            Column('qacc rel. error', 'qacc_rel_err', sig(2)),                 # PLACEHOLDER
+            Column('free-flight qpos error', 'traj_qpos_err', sig(2)),         # PLACEHOLDER
+            Column('free-flight qvel rel. error', 'traj_qvel_rel_err', sig(2)),  # PLACEHOLDER
+            Column('contact position error [m]', 'contact_pos_err', sig(2)),   # PLACEHOLDER
+            Column('contact velocity error [m/s]', 'contact_vel_err', sig(2)),  # PLACEHOLDER
+            Column('pass', 'ok', yes_no),                                      # PLACEHOLDER
+        ),
+        missing='The table appears when they are.'),
+    # docs/reliability.md: the soak run
+    'soak': Table(
+        rows=(('soak', 'soak.json'),), label='figure', transpose=True,
+        command=('python scripts/soak.py --result-timeout 30 --json '
+                 'benchmarks/results/soak.json'),
+        columns=(
+            Column('traffic [s]', 'duration_s', fixed(0)),
+            Column('clients', 'settings.clients', integer),
+            Column('goal policy', 'settings.policy', code),
+            Column('planner `result_timeout_s` [s]', 'settings.result_timeout_s', fixed(0)),
+            Column('action goals answered / sent', answered_of_sent),
+            Column('action goals failed', 'counts.failed', integer),
+            Column('topic goals', 'counts.topic', integer),
+            Column('client-side errors', 'counts.client_errors', integer),
+            Column('valid goals sent', 'by_kind.valid.sent', integer),
+            Column('malformed goals sent', 'by_kind.malformed.sent', integer),
+            Column('canceled goals sent', 'by_kind.cancel.sent', integer),
+            Column('answers by error code', 'codes', code_counts),
+            Column('planner crashed', 'crashed', yes_no),
+            Column('planner RSS at start [MiB]', 'rss_mib.start', fixed(0)),
+            Column('planner RSS at the end [MiB]', 'rss_mib.end', fixed(0)),
+            Column('planner RSS max [MiB]', 'rss_mib.max', fixed(0)),
+            Column('RSS growth per action goal [KiB]', 'rss_growth_kib_per_goal', fixed(1)),
+        )),
+    # benchmarks/README.md: our SCP iteration against the CVXPY baseline (keys of bench.py's
+    # --json output, as documented in benchmarks/README.md)
+    'bench': Table(
+        rows=tuple((f'`{r}`', f'bench/{r}.json') for r in ('monopod', 'biped', 'half_cheetah')),
+        label='robot',
+        command='make bench',
+        columns=(
+            Column('N', 'nodes', integer),
+            Column('iterations', 'iterations', integer),
+            Column('ours: iteration [ms]', 'ours.iteration_ms', fixed(1)),
+            Column('Clarabel share', 'ours.solve_fraction', percent(0)),
+            Column('baseline (per node)', 'baseline.status', code),
+            Column('baseline timings from', 'baseline.timings_from', text),
+            Column('baseline: iteration [ms]', 'baseline.iteration_ms', fixed(1)),
+            Column('speedup per iteration', 'speedup_per_iteration', sig(2)),
+            Column('speedup, whole run', 'speedup', sig(2)),
+        ),
+        missing='No benchmark run is committed yet.'),
+}
+
+
+# ------------------------------------------------------------------------------------------------
+# rendering
+# ------------------------------------------------------------------------------------------------
+def lookup(data, key, where):
+    """``data`` at the dotted path ``key`` (list indices allowed), or ``key(data)``."""
+    if callable(key):
+        try:
+            return key(data)
+        except (KeyError, IndexError, TypeError) as exc:
+            raise SpecError(f'{where}: {key.__name__} failed on this file ({exc!r})') from None
+    value = data
+    for part in key.split('.'):
+        if isinstance(value, dict) and part in value:
+            value = value[part]
+        elif isinstance(value, list) and part.isdigit() and int(part) < len(value):
+            value = value[int(part)]
+        else:
+            raise SpecError(f'{where}: no key {key!r} in this file')
+    return value
+
+
+def _row(cells):
+    return '| ' + ' | '.join(c.replace('|', '\\|') for c in cells) + ' |'
+
+
+def render(name, spec, root):
+    """The lines between the markers of table ``name``."""
+    paths = [os.path.join(root, RESULTS, p) for _, p in spec.rows]
+    absent = [os.path.join(RESULTS, p) for (_, p), full in zip(spec.rows, paths)
+              if not os.path.isfile(full)]
+    files = ', '.join(f'`{p}`' for _, p in spec.rows)
+    if absent:
+        return ['', f'*Not measured yet: {", ".join(f"`{a}`" for a in absent)} '
+                    f'{"is" if len(absent) == 1 else "are"} not committed; `{spec.command}` '
+                    f'writes {"it" if len(absent) == 1 else "them"}.'
+                    f'{" " + spec.missing if spec.missing else ""}*', '']
+    if spec.placeholder_keys:
+        raise SpecError(f'table {name!r}: its files are committed, but its key names are '
+                        'placeholders; check them against the files and set '
+                        'placeholder_keys=False in scripts/render_tables.py')
+    data = []
+    for (label, rel), full in zip(spec.rows, paths):
+        with open(full) as f:
+            data.append((label, rel, json.load(f)))
+    cells = [[c.fmt(lookup(d, c.key, f'table {name!r}, {os.path.join(RESULTS, rel)}, '
+                                     f'column {c.header!r}')) for c in spec.columns]
+             for _, rel, d in data]
+    if spec.transpose:
+        header = [spec.label] + [label for label, _, _ in data]
+        body = [[c.header] + [row[k] for row in cells] for k, c in enumerate(spec.columns)]
+    else:
+        header = [spec.label] + [c.header for c in spec.columns]
+        body = [[label] + row for (label, _, _), row in zip(data, cells)]
+    lines = ['', _row(header), _row(['---'] * len(header))] + [_row(r) for r in body]
+    lines += ['', f'<sub>Rendered by `scripts/render_tables.py` from {files} under '
+                  f'`{RESULTS}/`, written by `{spec.command}`.'
+                  f'{" " + spec.note if spec.note else ""}</sub>', '']
+    return lines
+
+
+def documents(root):
+    out = []
+    for pattern in DOCS:
+        out += sorted(glob.glob(os.path.join(root, pattern)))
+    return out
+
+
+def rewrite(path, root, tables):
+    """(new text, [names of the tables found]) of the document at ``path``."""
+    with open(path, encoding='utf-8') as f:
+        lines = f.read().split('\n')
+    out, found, k = [], [], 0
+    rel = os.path.relpath(path, root)
+    while k < len(lines):
+        m = BEGIN.fullmatch(lines[k].strip())
+        out.append(lines[k])
+        k += 1
+        if not m:
+            continue
+        name = m.group(1)
+        if name not in tables:
+            raise SpecError(f'{rel}:{k}: unknown table {name!r} (known: {", ".join(tables)})')
+        end = next((j for j in range(k, len(lines)) if lines[j].strip() == END), None)
+        if end is None or any(BEGIN.fullmatch(lines[j].strip()) for j in range(k, end)):
+            raise SpecError(f'{rel}:{k}: table {name!r} has no {END} before the next table')
+        out += render(name, tables[name], root)
+        out.append(lines[end])
+        found.append(name)
+        k = end + 1
+    return '\n'.join(out), found
+
+
+def run(root, check, tables=None, out=sys.stdout):
+    tables = TABLES if tables is None else tables
+    stale, placed = [], set()
+    for path in documents(root):
+        new, found = rewrite(path, root, tables)
+        placed.update(found)
+        with open(path, encoding='utf-8') as f:
+            old = f.read()
+        if new == old:
+            continue
+        rel = os.path.relpath(path, root)
+        if not check:
+            with open(path, 'w', encoding='utf-8') as f:
+                f.write(new)
+            print(f'render_tables: rewrote {rel} ({", ".join(found)})', file=out)
+            continue
+        old_blocks = _blocks(old)
+        new_blocks = _blocks(new)
+        for name in found:
+            if old_blocks.get(name) != new_blocks.get(name):
+                srcs = ', '.join(os.path.join(RESULTS, p) for _, p in tables[name].rows)
+                stale.append(name)
+                print(f'render_tables: {rel}: table {name!r} differs from {srcs}', file=out)
+                diff = difflib.unified_diff(old_blocks.get(name, []), new_blocks.get(name, []),
+                                            'in the document', 'from the files', lineterm='',
+                                            n=0)
+                for line in list(diff)[2:12]:
+                    print('    ' + line, file=out)
+    nowhere = sorted(set(tables) - placed)
+    if nowhere:
+        raise SpecError(f'table(s) {", ".join(nowhere)} placed in no document '
+                        f'({", ".join(DOCS)})')
+    if stale:
+        print('render_tables: run `python scripts/render_tables.py` and commit the documents',
+              file=out)
+        return 1
+    return 0
+
+
+def _blocks(textual):
+    """{table name: its lines} of a document's text."""
+    blocks, lines, k = {}, textual.split('\n'), 0
+    while k < len(lines):
+        m = BEGIN.fullmatch(lines[k].strip())
+        k += 1
+        if m:
+            end = next((j for j in range(k, len(lines)) if lines[j].strip() == END), len(lines))
+            blocks[m.group(1)] = lines[k:end]
+            k = end
+    return blocks
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('--check', action='store_true',
+                   help='change nothing; exit 1 when a table differs from its files')
+    p.add_argument('--root', default=ROOT, help='the checkout (default: this script\'s)')
+    args = p.parse_args(argv)
+    try:
+        return run(os.path.abspath(args.root), args.check)
+    except SpecError as exc:
+        print(f'render_tables: {exc}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())
