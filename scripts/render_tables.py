@@ -218,22 +218,19 @@ TABLES = {
             Column('passed', 'verification.passed', yes_no),
         )),
     # docs/method.md: the JAX dynamics against MuJoCo.
-    # PLACEHOLDER KEYS: `check-dynamics --json FILE` is being added elsewhere; the key names below
-    # (those of dynamics.check.CheckReport) are guesses until its files are committed. Replace
-    # them with the real names and set placeholder_keys=False.
     'dynamics': Table(
         rows=tuple((f'`{r}`', f'dynamics/{r}.json')
                    for r in ('monopod', 'biped', 'half_cheetah')),
-        label='robot', placeholder_keys=True,
+        label='robot',
         command=('python -m ciscvx_core check-dynamics --robot ROBOT --json '
                  'benchmarks/results/dynamics/ROBOT.json'),
         columns=(
-            Column('qacc rel. error', 'qacc_rel_err', sig(2)),                 # PLACEHOLDER
-            Column('free-flight qpos error', 'traj_qpos_err', sig(2)),         # PLACEHOLDER
-            Column('free-flight qvel rel. error', 'traj_qvel_rel_err', sig(2)),  # PLACEHOLDER
-            Column('contact position error [m]', 'contact_pos_err', sig(2)),   # PLACEHOLDER
-            Column('contact velocity error [m/s]', 'contact_vel_err', sig(2)),  # PLACEHOLDER
-            Column('pass', 'ok', yes_no),                                      # PLACEHOLDER
+            Column('qacc rel. error', 'qacc_rel_err', sig(2)),
+            Column('free-flight qpos error', 'traj_qpos_err', sig(2)),
+            Column('free-flight qvel rel. error', 'traj_qvel_rel_err', sig(2)),
+            Column('contact position error [m]', 'contact_pos_err', sig(2)),
+            Column('contact velocity error [m/s]', 'contact_vel_err', sig(2)),
+            Column('pass', 'ok', yes_no),
         ),
         missing='The table appears when they are.'),
     # docs/reliability.md: the soak run
