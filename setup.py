@@ -17,7 +17,7 @@ def data_tree(dest_root, src_root, pattern):
     return sorted(entries.items())
 
 
-# Executables appear here as the nodes land (ament layout: lib/ciscvx_ros/<name>).
+# The nodes' executables (ament layout: lib/ciscvx_ros/<name>, where `ros2 run` looks).
 CONSOLE_SCRIPTS = [
     'planner = ciscvx_ros.planner:main',
     'tracker = ciscvx_ros.tracker:main',
