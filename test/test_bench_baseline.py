@@ -26,12 +26,24 @@ TOL = 1e-9
 CLARABEL = dict(tol_gap_abs=TOL, tol_gap_rel=TOL, tol_feas=TOL)
 
 
-def _check(layout, ours, base, rtol=1e-5):
+def _check(layout, ours, base, rtol=1e-5, w_px=None):
+    """Same objective (relative ``rtol``) and the same optimizer ẑ.
+
+    ẑ agrees to ``rtol`` relative, or, with ``w_px``, to what the solvers' tolerance allows:
+    the proximal term w_px·‖ẑ − ẑ̄‖² makes the subproblem w_px-strongly convex in ẑ
+    (f(ẑ) − f* ≥ w_px‖ẑ − ẑ*‖²), so two iterates within a gap of TOL·|f| of the optimum are
+    within 2·sqrt(TOL·|f| / w_px) of each other — at the monopod iterates' f ≈ 400–550 and
+    w_px = 5 that is ~6e-4, while the two solvers' ẑ differ by ~4e-5 in the Γ block. A wrong
+    formulation moves ẑ by far more (and the objective, which is checked to 1e-5 relative).
+    """
     for o, b in zip(ours, base['iterates']):
         assert b['status'] in ('optimal', 'optimal_inaccurate'), b['status']
         assert abs(o.objective - b['objective']) <= rtol * max(1.0, abs(o.objective))
         zo, zb = layout.to_scaled(o.z), b['zhat']
-        assert np.max(np.abs(zo - zb)) <= rtol * max(1.0, np.max(np.abs(zb)))
+        tol = rtol * max(1.0, np.max(np.abs(zb)))
+        if w_px is not None:
+            tol = max(tol, 2.0 * np.sqrt(TOL * max(1.0, abs(o.objective)) / w_px))
+        assert np.max(np.abs(zo - zb)) <= tol
 
 
 @pytest.mark.parametrize('formulation', cb.FORMULATIONS)
@@ -93,7 +105,7 @@ def test_monopod_iterates_same_optimum(monopod_iterates, formulation):
     base = cb.run_inprocess(spec, its, formulation)
     assert base['status'] == 'ok'
     assert min(base['size'].values()) > 0
-    _check(layout, ours, base)
+    _check(layout, ours, base, w_px=W_PX)
 
 
 def test_isolated_run_reports_a_result():
