@@ -12,9 +12,10 @@ export XLA_FLAGS := --xla_cpu_enable_concurrency_optimized_scheduler=false
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PYTHONUNBUFFERED := 1
 
-SOURCES := $(shell find ciscvx_core ciscvx_ros config -type f \( -name '*.py' -o -name '*.xml' \
-             -o -name '*.yaml' \) 2>/dev/null) setup.py setup.cfg package.xml resource/ciscvx_ros
+SOURCES := $(shell find ciscvx_core ciscvx_ros config launch -type f \( -name '*.py' -o -name '*.xml' \
+             -o -name '*.yaml' -o -name '*.rviz' \) 2>/dev/null) setup.py setup.cfg package.xml resource/ciscvx_ros
 IFACES := $(shell find msg_defs -type f 2>/dev/null)
+TF2_MSGS := $(shell find third_party/tf2_msgs -type f 2>/dev/null)
 
 .PHONY: setup test lint demo clean bench
 
@@ -43,9 +44,24 @@ $(VENV)/.stamp-interfaces: $(VENV)/.stamp-deps $(IFACES)
 	  || { tail -40 $(VENV)/build/msg_defs.log; exit 1; }
 	@touch $@
 
+# tf2_msgs/TFMessage (the tracker's /tf): the PyPI wheels have no tf2_msgs, so a wire-identical
+# stand-in (third_party/tf2_msgs, COLCON_IGNORE'd: a real Jazzy install has its own) is built
+# into the venv prefix the same way.
+$(VENV)/.stamp-tf2-msgs: $(VENV)/.stamp-deps $(TF2_MSGS)
+	@mkdir -p $(VENV)/build
+	cmake -S third_party/tf2_msgs -B $(VENV)/build/tf2_msgs -DCMAKE_INSTALL_PREFIX=$(ABS_VENV) \
+	  -DPython3_EXECUTABLE=$(ABS_VENV)/bin/python -DBUILD_TESTING=OFF \
+	  -DCMAKE_BUILD_TYPE=Release > $(VENV)/build/tf2_msgs.log 2>&1 \
+	  || { tail -40 $(VENV)/build/tf2_msgs.log; exit 1; }
+	cmake --build $(VENV)/build/tf2_msgs -j2 >> $(VENV)/build/tf2_msgs.log 2>&1 \
+	  || { tail -40 $(VENV)/build/tf2_msgs.log; exit 1; }
+	cmake --install $(VENV)/build/tf2_msgs >> $(VENV)/build/tf2_msgs.log 2>&1 \
+	  || { tail -40 $(VENV)/build/tf2_msgs.log; exit 1; }
+	@touch $@
+
 # A real (non-editable) install: it puts package.xml, config and the ament-index marker under
 # share/ and the executables on PATH. Tests import the working tree (python -m pytest from the repo).
-$(VENV)/.stamp-install: $(VENV)/.stamp-interfaces $(SOURCES)
+$(VENV)/.stamp-install: $(VENV)/.stamp-interfaces $(VENV)/.stamp-tf2-msgs $(SOURCES)
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation .
 	@rm -rf build/lib build/bdist.* ciscvx_ros.egg-info
 	@touch $@
@@ -70,7 +86,7 @@ bench: setup
 	done
 
 lint: setup
-	$(PY) -m flake8 ciscvx_core ciscvx_ros test setup.py
+	$(PY) -m flake8 ciscvx_core ciscvx_ros test benchmarks launch setup.py
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info

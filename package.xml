@@ -17,11 +17,17 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- jax, clarabel, mujoco and gymnasium have no rosdep keys: `pip install -r requirements.txt` -->
+  <!-- jax, clarabel, mujoco, gymnasium and rosbags have no rosdep keys:
+       `pip install -r requirements-core.txt`; rviz2 (launch argument rviz:=true) is optional -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -33,7 +33,9 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-    ] + data_tree('share/' + PACKAGE + '/config', 'config', '*.yaml'),
+        ('share/' + PACKAGE + '/launch', sorted(glob.glob('launch/*.launch.py'))),
+    ] + data_tree('share/' + PACKAGE + '/config', 'config', '*.yaml')
+    + data_tree('share/' + PACKAGE + '/config', 'config', '*.rviz'),
     install_requires=['setuptools'],
     zip_safe=False,
     maintainer='ciscvx developers',

@@ -2,14 +2,16 @@
 
     python -m ciscvx_ros.demo [--task config/monopod_reduced.yaml] [--out out/demo]
                               [--real-time-factor 0] [--tracker-mode pd] [--no-render]
-                              [--timeout 900]
+                              [--timeout 900] [--bag DIR]
 
 The planner preloads the task's robot with the task's solver settings, the client sends the task
 as a PlanTrajectory goal and prints one line per SCP iteration from the feedback; the tracker
 replays the resulting plan in MuJoCo (rendering PNG frames and a GIF/MP4 headless). The demo ends
 with a table (status, iterations, times, tracking errors) and the paths it wrote:
 ``<out>/solve/<request_id>/`` (summary.json, solution.npz, figures) and
-``<out>/replay/<request_id>/`` (frames, video). Exit status: 0 when the plan is valid (converged)
+``<out>/replay/<request_id>/`` (frames, video); with ``--bag DIR`` also a rosbag2 bag (MCAP) of
+every message the planner and the tracker published (``record_bag``), its path printed and its
+size and message counts in ``<out>/bag.json``. Exit status: 0 when the plan is valid (converged)
 and its replay finished without diverging; 1 otherwise; 2 for a task that cannot be solved.
 """
 import os
@@ -67,6 +69,9 @@ def parse_args(argv=None):
     p.add_argument('--no-render', action='store_true', help='do not render the replay')
     p.add_argument('--no-figures', action='store_true', help='do not write the HTML figures')
     p.add_argument('--timeout', type=float, default=900.0, help='give up after this many s')
+    p.add_argument('--bag', metavar='DIR', default='',
+                   help='record the run to a rosbag2 bag in DIR (a new folder; DIR_1, ... when '
+                        'DIR exists) and write its size and counts to <out>/bag.json')
     return p.parse_args(argv)
 
 
@@ -84,7 +89,7 @@ def run(args):
     from ciscvx_core.pipeline import robot_model
     from ciscvx_core.transcription.task import TaskError
 
-    from . import convert, qos
+    from . import bag, convert, qos
     from .action_client import SafeActionClient
     from .planner import PlannerNode, output_folder
     from .tracker import TrackerNode
@@ -104,6 +109,7 @@ def run(args):
           f'[{task.t_min:g}, {task.t_max:g}] s, {settings.nodes} nodes x {settings.substeps} '
           f'substeps')
 
+    bag_path = bag.free_path(args.bag) if args.bag else ''
     context = rclpy.Context()
     rclpy.init(context=context)
     executor = MultiThreadedExecutor(num_threads=8, context=context)
@@ -125,13 +131,15 @@ def run(args):
             Parameter('robots', value=[task.robot]),
             Parameter('preload_terrains', value=[task.terrain.kind]),
             Parameter('output_dir', value=solve_dir),
-            Parameter('write_figures', value=not args.no_figures)] + solver_params)
+            Parameter('write_figures', value=not args.no_figures),
+            Parameter('record_bag', value=bag_path)] + solver_params)
         nodes.append(planner)
         print(f'demo: planner ready after {time.monotonic() - t0:.1f} s')
         tracker = TrackerNode(context=context, parameter_overrides=[
             Parameter('real_time_factor', value=float(args.real_time_factor)),
             Parameter('mode', value=args.tracker_mode),
-            Parameter('render_dir', value='' if args.no_render else replay_dir)])
+            Parameter('render_dir', value='' if args.no_render else replay_dir),
+            Parameter('record_bag', value=bag_path)])
         nodes.append(tracker)
         client = rclpy.create_node('demo_client', context=context)
         nodes.append(client)
@@ -251,6 +259,32 @@ def run(args):
         executor.shutdown(timeout_sec=5.0)
         if context.ok():
             rclpy.shutdown(context=context)
+        if bag_path:                  # the nodes are gone, so the bag is closed
+            _report_bag(bag_path, out, args, task_path, request_id)
+
+
+def _report_bag(path, out, args, task_path, request_id):
+    """Print the bag's path and size; write ``<out>/bag.json`` (``bag.summary`` and the run)."""
+    import json
+
+    from . import bag
+    try:
+        info = bag.summary(path)
+    except Exception as exc:
+        print(f'demo: the bag {path} cannot be read: {exc!r}', file=sys.stderr)
+        return
+    task = os.path.relpath(task_path, REPO) if os.path.abspath(task_path).startswith(REPO) \
+        else task_path
+    info.update(request_id=request_id, task=task, tracker_mode=args.tracker_mode,
+                real_time_factor=args.real_time_factor,
+                command='python -m ciscvx_ros.demo --bag DIR')
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, 'bag.json'), 'w') as f:
+        json.dump(info, f, indent=2)
+        f.write('\n')
+    print(f'demo: bag {path} ({info["size_bytes"] / 2 ** 20:.2f} MiB, {info["messages"]} '
+          f'messages on {len(info["topics"])} topics; {os.path.join(out, "bag.json")}): '
+          f'ros2 bag info {path}')
 
 
 def main(argv=None):

@@ -257,6 +257,24 @@ TABLES = {
             Column('planner RSS max [MiB]', 'rss_mib.max', fixed(0)),
             Column('RSS growth per action goal [KiB]', 'rss_growth_kib_per_goal', fixed(1)),
         )),
+    # README.md: the rosbag2 bag of one `make demo` run (ciscvx_ros.bag.summary + the run)
+    'demo_bag': Table(
+        rows=(('`config/monopod_reduced.yaml`', 'demo_bag.json'),), label='demo task',
+        command=('make demo DEMO_ARGS="--bag DIR"; cp out/demo/bag.json '
+                 'benchmarks/results/demo_bag.json'),
+        columns=(
+            Column('bag [MiB]', 'size_bytes', scaled(1.0 / 2 ** 20, 2)),
+            Column('messages', 'messages', integer),
+            Column('`/planner/plan`', 'topics./planner/plan.count', integer),
+            Column('`/planner/plan_markers`', 'topics./planner/plan_markers.count', integer),
+            Column('`/tracker/joint_states`', 'topics./tracker/joint_states.count', integer),
+            Column('`/tracker/markers`', 'topics./tracker/markers.count', integer),
+            Column('`/tracker/tracking`', 'topics./tracker/tracking.count', integer),
+            Column('`/tf`', 'topics./tf.count', integer),
+            Column('tracker mode', 'tracker_mode', code),
+        ),
+        note='MCAP storage, CDR messages, no compression; the tracker publishes at its '
+             '`publish_rate_hz` (50) of simulated time.'),
     # benchmarks/README.md: our SCP iteration against the CVXPY baseline (keys of bench.py's
     # --json output, as documented in benchmarks/README.md)
     'bench': Table(

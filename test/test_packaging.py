@@ -54,9 +54,23 @@ def test_colcon_install_has_ament_index_entries(colcon_install):
         assert marker.is_file(), f'missing ament index entry for {pkg}'
         assert (colcon_install / pkg / 'share' / pkg / 'package.xml').is_file()
     config = colcon_install / 'ciscvx_ros' / 'share' / 'ciscvx_ros' / 'config'
-    shipped = sorted(f for f in os.listdir(os.path.join(REPO, 'config')) if f.endswith('.yaml'))
+    shipped = sorted(f for f in os.listdir(os.path.join(REPO, 'config'))
+                     if f.endswith(('.yaml', '.rviz')))
     installed = sorted(os.listdir(config)) if config.is_dir() else []
-    assert installed == shipped
+    assert installed == shipped and 'ciscvx.rviz' in installed
+
+
+def test_colcon_installs_the_launch_file_where_ros2_launch_looks(colcon_install):
+    """``ros2 launch ciscvx_ros planner.launch.py`` finds share/ciscvx_ros/launch/; the file is
+    imported (where ``launch`` is installed) in test_launch.py."""
+    launch = colcon_install / 'ciscvx_ros' / 'share' / 'ciscvx_ros' / 'launch'
+    shipped = sorted(f for f in os.listdir(os.path.join(REPO, 'launch'))
+                     if f.endswith('.launch.py'))
+    assert shipped == ['planner.launch.py']
+    assert sorted(os.listdir(launch)) == shipped
+    installed = (launch / 'planner.launch.py').read_text()
+    with open(os.path.join(REPO, 'launch', 'planner.launch.py')) as f:
+        assert installed == f.read()
 
 
 def test_colcon_installed_interfaces_import(colcon_install):
@@ -105,5 +119,6 @@ def test_core_imports_without_rclpy():
 
 def test_flake8_clean():
     proc = subprocess.run([sys.executable, '-m', 'flake8', 'ciscvx_core', 'ciscvx_ros', 'test',
-                           'benchmarks', 'setup.py'], cwd=REPO, capture_output=True, text=True)
+                           'benchmarks', 'launch', 'setup.py'], cwd=REPO, capture_output=True,
+                          text=True)
     assert proc.returncode == 0, proc.stdout[-4000:]

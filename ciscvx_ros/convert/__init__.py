@@ -7,6 +7,8 @@
 * :mod:`.plans`: ``SolveResult`` -> ``Plan`` message (:func:`plan_to_msg`, :func:`empty_plan`)
   and ``Plan`` message -> ``ciscvx_core.plan.Plan`` (:func:`plan_from_msg`);
 * :mod:`.robot_info`: ``GetRobotInfo`` of a model (:func:`fill_robot_info`);
+* :mod:`.markers`: ``MarkerArray`` of a plan (:func:`plan_markers`) and of the MuJoCo robot
+  (:func:`robot_markers`), the root's ``TransformStamped`` (:func:`root_transform`);
 * :mod:`.messages`: durations, multiarrays, joint trajectories, :func:`short`.
 
 Nothing here touches a node: every function is pure and unit-tested without a ROS graph.
@@ -18,4 +20,5 @@ from .messages import (MESSAGE_LIMIT, duration_to_seconds, joint_trajectory,  # 
 from .outcomes import (ERROR_NAMES, OUTCOME_CODES, PLAN_STATUS_TEXT, codes,  # noqa: F401
                        error_name, status_text)
 from .plans import PlanError, empty_plan, plan_from_msg, plan_to_msg  # noqa: F401
+from .markers import plan_markers, robot_markers, root_transform  # noqa: F401
 from .robot_info import fill_robot_info  # noqa: F401

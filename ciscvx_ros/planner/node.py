@@ -33,11 +33,13 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from ciscvx_core.io.paths import safe_name
 from ciscvx_core.outcome import Outcome
 
-from .. import convert, params, qos
+from .. import bag, convert, params, qos
+from ..convert.markers import plan_markers
 from ..spin import spin_node
 from .scheduler import GOAL_POLICIES, Job, Scheduler, capped_time_limit
 
@@ -99,6 +101,10 @@ class PlannerNode(Node):
         group = ReentrantCallbackGroup()
         self._plan_pub = self.create_publisher(Plan, '~/plan', qos.PLAN)
         self._traj_pub = self.create_publisher(JointTrajectory, '~/joint_trajectory', qos.PLAN)
+        self._markers_pub = self.create_publisher(MarkerArray, '~/plan_markers', qos.PLAN)
+        self._bag = bag.recorder(self._param('record_bag'))
+        if self._bag is not None:
+            self.get_logger().info(f'recording what the planner publishes to {self._bag.path}')
         self._goal_sub = self.create_subscription(GoalState, '~/goal', self._on_goal, qos.GOAL,
                                                   callback_group=group)
         self._info_srv = self.create_service(GetRobotInfo, '~/get_robot_info', self._on_info,
@@ -138,7 +144,11 @@ class PlannerNode(Node):
         params.declare(self, 'output_dir', '', 'write summary.json, solution.npz and figures of '
                        'each solve under <output_dir>/<request_id>/ (empty = none)')
         params.declare(self, 'write_figures', True, 'with output_dir: also write the HTML figures')
-        params.declare(self, 'frame_id', '', 'header.frame_id of the published plans')
+        params.declare(self, 'frame_id', 'world', 'header.frame_id of the published plans and '
+                       'plan markers')
+        params.declare(self, 'record_bag', '', 'write every published plan, joint trajectory '
+                       'and marker array to a rosbag2 (MCAP) bag in this folder (empty = off)',
+                       read_only=True)
         params.declare_solver_parameters(self)
 
     def _check_static(self):
@@ -294,6 +304,7 @@ class PlannerNode(Node):
                                    frame_id=self._param('frame_id'), preempted=job.preempted)
         self._plan_pub.publish(plan)
         self._traj_pub.publish(plan.joint_trajectory)
+        self._publish_extras(plan, result.plan)
         self.solves += 1
         code = plan.error_code.value
         (log.info if code == ErrorCode.NONE else log.warning)(
@@ -303,6 +314,28 @@ class PlannerNode(Node):
         self._write_outputs(job, result)      # before the answer: it names files that exist
         return PlanTrajectory.Result(error_code=ErrorCode(value=code), error_msg=plan.message,
                                      planning_time_s=time.perf_counter() - t0, plan=plan)
+
+    def _publish_extras(self, msg, core_plan):
+        """After a plan is published: its markers on ``~/plan_markers`` (``convert.markers``,
+        frame ``frame_id``), and with ``record_bag`` the plan, the joint trajectory and the
+        markers in the bag (``ciscvx_ros.bag``). Never fails the solve."""
+        sent = [(self._plan_pub, msg), (self._traj_pub, msg.joint_trajectory)]
+        try:
+            markers = plan_markers(core_plan, msg.header.frame_id, msg.header.stamp)
+            self._markers_pub.publish(markers)
+            sent.append((self._markers_pub, markers))
+        except Exception as exc:
+            self.get_logger().warning(f'{msg.request_id}: plan markers failed: {exc!r}')
+        rec = self._bag
+        if rec is None:
+            return
+        try:
+            now = self.get_clock().now().nanoseconds
+            for pub, m in sent:
+                rec.write(pub.topic_name, m, qos.PLAN, now)
+        except Exception as exc:
+            self.get_logger().warning(f'{msg.request_id}: recording to {rec.path} failed: '
+                                      f'{exc!r}')
 
     def _write_outputs(self, job, result):
         out = self._param('output_dir')
@@ -433,6 +466,9 @@ class PlannerNode(Node):
             self._action.destroy()
         except Exception:
             pass
+        if getattr(self, '_bag', None) is not None:
+            self._bag.release()
+            self._bag = None
         return super().destroy_node()
 
 

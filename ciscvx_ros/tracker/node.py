@@ -3,9 +3,13 @@
 It subscribes to the planner's ``~/plan`` (parameter ``plan_topic``), turns each ``Plan`` message
 into a core :class:`~ciscvx_core.plan.Plan` and replays it with
 :class:`~ciscvx_core.control.ReplaySim` (parameter ``mode``: feed-forward, joint-space PD, or
-predictive sampling). Outputs: ``~/joint_states`` (sensor_msgs/JointState) and ``~/tracking``
-(TrackingState) at ``publish_rate_hz`` of simulated time; the last TrackingState has ``done``
-set (STATUS_DONE, or STATUS_DIVERGED / STATUS_REJECTED with the reason).
+predictive sampling). Outputs: ``~/joint_states`` (sensor_msgs/JointState), ``~/tracking``
+(TrackingState), ``~/markers`` (visualization_msgs/MarkerArray of the simulated robot,
+``convert.markers.robot_markers``) and the root's transform ``<frame_id>`` -> ``<robot>/root``
+on ``/tf`` (tf2_msgs/TFMessage), at ``publish_rate_hz`` of simulated time; the last
+TrackingState has ``done`` set (STATUS_DONE, or STATUS_DIVERGED / STATUS_REJECTED with the
+reason). With ``record_bag`` every message it publishes is also written to a rosbag2 bag
+(``ciscvx_ros.bag``).
 
 The replay runs on one worker thread, one plan at a time; a newer plan replaces the running one.
 """
@@ -20,12 +24,15 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import MarkerArray
 
 from ciscvx_core.control import MODES, FrameRecorder, ReplayError, ReplaySim, resolve_mjcf
 from ciscvx_core.io.paths import safe_name
 
-from .. import convert, params, qos
+from .. import bag, convert, params, qos
 from ..convert import PlanError
+from ..convert.markers import robot_markers, root_transform
 from ..spin import spin_node
 
 
@@ -65,6 +72,10 @@ class TrackerNode(Node):
                        hi=1000.0)
         params.declare(self, 'render_width', 320, 'frame width, px', lo=16, hi=4096)
         params.declare(self, 'render_height', 240, 'frame height, px', lo=16, hi=4096)
+        params.declare(self, 'frame_id', 'world', 'frame of the robot markers and parent frame '
+                       'of the root transform on /tf')
+        params.declare(self, 'record_bag', '', 'write every message the tracker publishes to a '
+                       'rosbag2 (MCAP) bag in this folder (empty = off)', read_only=True)
         if self.get_parameter('mode').value not in MODES:
             raise ValueError(f'parameter mode must be one of {", ".join(MODES)}')
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -79,6 +90,12 @@ class TrackerNode(Node):
         group = ReentrantCallbackGroup()
         self._js_pub = self.create_publisher(JointState, '~/joint_states', qos.STATE)
         self._ts_pub = self.create_publisher(TrackingState, '~/tracking', qos.TRACKING)
+        self._markers_pub = self.create_publisher(MarkerArray, '~/markers', qos.STATE)
+        self._tf_pub = self.create_publisher(TFMessage, '/tf', qos.STATE)
+        self._draw = {}             # MjModel id -> MjData for the markers (the sim's is untouched)
+        self._bag = bag.recorder(self._param('record_bag'))
+        if self._bag is not None:
+            self.get_logger().info(f'recording what the tracker publishes to {self._bag.path}')
         self._sub = self.create_subscription(Plan, self.get_parameter('plan_topic').value,
                                              self._on_plan, qos.PLAN, callback_group=group)
         self._worker = threading.Thread(target=self._work, name='tracker-replay', daemon=True)
@@ -142,8 +159,19 @@ class TrackerNode(Node):
         st.contact = [False] * len(plan.contact_names)
         return st
 
+    def _publish(self, pub, msg, profile):
+        """Publish ``msg``; with ``record_bag`` also write it to the bag."""
+        pub.publish(msg)
+        rec = self._bag
+        if rec is not None:
+            try:
+                rec.write(pub.topic_name, msg, profile, self.get_clock().now().nanoseconds)
+            except Exception as exc:   # a full disk must not stop the replay
+                self.get_logger().warning(f'recording to {rec.path} failed: {exc!r}',
+                                          throttle_duration_sec=10.0)
+
     def _publish_state(self, st):
-        self._ts_pub.publish(st)
+        self._publish(self._ts_pub, st, qos.TRACKING)
 
     def _reject(self, plan, reason):
         self.get_logger().error(f'plan {plan.request_id!r} rejected: {reason}')
@@ -214,6 +242,7 @@ class TrackerNode(Node):
         st = self._sample_state(plan, sim, status, summary['text'])
         st.done = True
         self._publish_joint_state(sim)
+        self._publish_robot(plan, sim)
         self._publish_state(st)
         self.replays += 1
         if status == TrackingState.STATUS_DONE:
@@ -282,10 +311,24 @@ class TrackerNode(Node):
         js.position = [float(v) for v in sim.data.qpos]
         js.velocity = [float(v) for v in sim.data.qvel]
         js.effort = [float(v) for v in sim.data.qfrc_actuator]
-        self._js_pub.publish(js)
+        self._publish(self._js_pub, js, qos.STATE)
+
+    def _publish_robot(self, plan, sim):
+        """The simulated robot's markers and root transform, from its current qpos."""
+        data = self._draw.get(id(sim.model))
+        if data is None:
+            data = self._draw[id(sim.model)] = mujoco.MjData(sim.model)
+        data.qpos[:] = sim.data.qpos
+        mujoco.mj_kinematics(sim.model, data)
+        stamp = self.get_clock().now().to_msg()
+        frame = str(self._param('frame_id'))
+        self._publish(self._markers_pub, robot_markers(sim.model, data, frame, stamp), qos.STATE)
+        tf = root_transform(sim.model, data, plan.robot, frame, stamp)
+        self._publish(self._tf_pub, TFMessage(transforms=[tf]), qos.STATE)
 
     def _publish_sample(self, plan, sim):
         self._publish_joint_state(sim)
+        self._publish_robot(plan, sim)
         self._publish_state(self._sample_state(plan, sim))
 
     # ---------------------------------------------------------------- shutdown
@@ -298,6 +341,9 @@ class TrackerNode(Node):
 
     def destroy_node(self):
         self.close()
+        if getattr(self, '_bag', None) is not None:
+            self._bag.release()
+            self._bag = None
         return super().destroy_node()
 
 
