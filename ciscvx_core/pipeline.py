@@ -179,28 +179,61 @@ def _refine(problem, res, callback=None, should_stop=None):
                                 used=used), compile_s
 
 
+PRELOAD_CLEARANCE = 1e-3   # m: the preload task's lowest contact point above the terrain
+
+
+def preload_qpos(model, terrain, qpos=None, clearance=PRELOAD_CLEARANCE):
+    """``qpos`` (default: the model's standing pose, ``(nq_mj,)``) with ``rootz`` raised so that
+    every contact point is at least ``clearance`` m above ``terrain``.
+
+    The contact points ``p (nc, 2)`` come from ``dynamics.contact_kinematics``; ``rootz`` is a
+    world-z slide, so raising it by ``max_i(height(p_ix) − p_iz) + clearance`` (0 when already
+    clear) lifts every point onto the terrain: ``h(p) ≥ clearance`` and the signed distance
+    (eq. 18) is positive, as the start-above-terrain check of ``make_task`` requires.
+    """
+    from . import dynamics as dyn
+    qpos = np.array(model.default_qpos if qpos is None else qpos, dtype=float)
+    q, v = dyn.from_mujoco(model, qpos, np.zeros(model.nv_mj))
+    p = np.asarray(dyn.contact_kinematics(model, terrain, q, v).p)
+    gap = np.asarray(dyn.height(terrain, p[:, 0])) - p[:, 1]
+    qpos[model.root_qposadr[1]] += max(0.0, float(np.max(gap)) + clearance)
+    return qpos
+
+
+def preload_task(model, kind):
+    """The warm-up task of ``preload`` for terrain ``kind``: stand still for 1-2 s from the
+    standing pose lifted onto the terrain (:func:`preload_qpos`); a valid ``Task``."""
+    from .dynamics.terrain import Terrain
+    from .transcription.task import make_task
+    terrain = Terrain(kind, 0.05 if kind == 'sinusoid' else 0.0, 1.0)
+    qpos = preload_qpos(model, terrain)
+    return make_task(model, terrain=terrain, initial_qpos=qpos, goal_qpos=qpos, t_min=1.0,
+                     t_max=2.0, name=f'preload-{kind}')
+
+
 def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):
     """Compile (or load from JAX's persistent cache) every kernel a solve of ``robot`` uses, for
     each terrain kind, so that the first real goal pays no compile time. Returns seconds spent
-    per terrain kind."""
-    from .dynamics.terrain import Terrain
-    from .transcription.task import make_task
+    per terrain kind. Raises (a ``TaskError`` or the compile's error) when a kind fails; the
+    exception names the robot and the terrain kind."""
     settings = settings or SolverSettings()
     model = robot_model(robot, settings)
     spent = {}
     for kind in terrain_kinds:
         t0 = time.perf_counter()
-        terrain = Terrain(kind, 0.05 if kind == 'sinusoid' else 0.0, 1.0)
-        task = make_task(model, terrain=terrain, initial_qpos=model.default_qpos,
-                         goal_qpos=model.default_qpos, t_min=1.0, t_max=2.0)
-        problem = build_problem(task, settings, model)
-        z0 = problem.initial_guess()
-        problem.linearize(z0, settings.delta0)
-        if settings.refine_modes:      # the refinement's kernel (with the stance rows)
-            free = ModeFix.free(problem.N - 1, model.n_contacts)
-            build_problem(task, settings, model, modes=free).linearize(z0, settings.delta0)
-        sol = problem.layout.unpack(z0)
-        plan_from_solution(problem, sol)
-        verify(problem, sol)
+        try:
+            task = preload_task(model, kind)
+            problem = build_problem(task, settings, model)
+            z0 = problem.initial_guess()
+            problem.linearize(z0, settings.delta0)
+            if settings.refine_modes:      # the refinement's kernel (with the stance rows)
+                free = ModeFix.free(problem.N - 1, model.n_contacts)
+                build_problem(task, settings, model, modes=free).linearize(z0, settings.delta0)
+            sol = problem.layout.unpack(z0)
+            plan_from_solution(problem, sol)
+            verify(problem, sol)
+        except Exception as exc:
+            exc.add_note(f'while preloading {robot} on {kind} terrain')
+            raise
         spent[kind] = time.perf_counter() - t0
     return spent

@@ -10,15 +10,23 @@ completes: the caller waits forever although the server accepted (and solved) th
 :class:`SafeActionClient` makes each request and the processing of responses mutually
 exclusive: the request methods hold a lock while they send and register, and ``execute`` waits
 for that lock before it looks the response up (it does not hold it while running callbacks).
+
+Its goal, cancel and result services default to ``qos.ACTION_SERVICES`` (keep last
+``qos.BURST_DEPTH``), the planner's, so that the responses to a burst of goals sent at once are
+not dropped on the client side either; a ``*_service_qos_profile`` keyword overrides each.
 """
 import threading
 
 from rclpy.action import ActionClient
 
+from . import qos
+
 
 class SafeActionClient(ActionClient):
     def __init__(self, *args, **kwargs):
         self._request_lock = threading.RLock()
+        for key, profile in qos.ACTION_SERVICES.items():
+            kwargs.setdefault(key, profile)
         super().__init__(*args, **kwargs)
 
     def send_goal_async(self, *args, **kwargs):

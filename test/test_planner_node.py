@@ -16,6 +16,7 @@ from ciscvx_ros.action_client import SafeActionClient
 from rcl_interfaces.msg import ParameterType
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 
 from ciscvx_core.outcome import Outcome
@@ -26,14 +27,17 @@ LOOSE = dict(delta_min=0.5, eps_px=1.0, eps_ep=1e-2, max_iterations=40, tol_defe
              tol_joint_drift=1.0, tol_penetration=1.0, tol_complementarity=1e6,
              tol_friction_cone=1.0, tol_goal=1e3)
 LONG = dict(max_iterations=100000, eps_px=0.0, eps_ep=0.0, delta_min=1e-9, time_limit_s=60.0)
+DEEP_PLAN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def make_planner(ros, **extra):
     from ciscvx_ros.planner import PlannerNode
-    overrides = [Parameter('robots', value=['monopod']),
-                 Parameter('preload_terrains', value=['flat'])]
-    overrides += [Parameter('solver.' + k, value=v) for k, v in SOLVER.items()]
-    overrides += [Parameter(k, value=v) for k, v in extra.items()]
+    values = dict(robots=['monopod'], preload_terrains=['flat'])
+    values.update({'solver.' + k: v for k, v in SOLVER.items()})
+    values.update(extra)
+    overrides = [Parameter(k, value=v) for k, v in values.items()]
     return ros.add(PlannerNode(context=ros.context, parameter_overrides=overrides))
 
 
@@ -276,13 +280,17 @@ def test_invalid_goals_get_error_codes_and_change_nothing(ros, client_factory):
         assert info.success and list(info.joint_names) == ['rootx', 'rootz', 'rooty', 'knee']
     assert planner.solves == 0
     time.sleep(0.2)
-    assert plans == [], 'a rejected goal must not publish a plan'
-    # a bad goal on the topic is logged and dropped; the node still serves
+    assert plans == [], 'a rejected action goal is answered by its result, not on ~/plan'
+    # a bad goal on the topic is answered with one Plan on ~/plan; the node still serves
     pub = ros.node('goal_publisher').create_publisher(GoalState, '/planner/goal', qos.GOAL)
     assert ros.wait_for(lambda: pub.get_subscription_count() > 0, 10.0)
+    cases[0][1].request_id = 'bad-topic'
     pub.publish(cases[0][1])
+    assert ros.wait_for(lambda: plans, 10.0)
     time.sleep(0.3)
-    assert client.robot_info().success and planner.solves == 0 and plans == []
+    assert [(p.request_id, p.status, p.error_code.value, p.valid) for p in plans] == [
+        ('bad-topic', Plan.STATUS_INVALID_GOAL, ErrorCode.UNKNOWN_ROBOT, False)]
+    assert client.robot_info().success and planner.solves == 0
     unknown = client.robot_info('hexapod')
     assert not unknown.success and 'hexapod' in unknown.message
 
@@ -502,8 +510,10 @@ def test_burst_of_queued_goals_leaves_the_executor_free(ros, client_factory):
     assert ros.wait_for(lambda: len(planner.scheduler.queued) == 7, 10.0)
     t0 = time.monotonic()
     assert c2.robot_info(timeout=2.0).success and time.monotonic() - t0 < 2.0
-    assert ros.wait_for(lambda: all(b['handle'].status == GoalStatus.STATUS_ACCEPTED
-                                    for b in burst), 5.0)      # waiting, not executing
+    # waiting, not executing (the server's state: a client's handle learns it from the status
+    # topic, whose last message may have come before the handle existed)
+    assert all(job.goal_handle.status == GoalStatus.STATUS_ACCEPTED
+               for job in planner.scheduler.queued)
     over = c1.wait_result(c1.send(goal_msg('one-too-many')), 10.0).result
     assert over.error_code.value == ErrorCode.BUSY and 'queue full' in over.error_msg
     n = len(running['feedback'])
@@ -515,3 +525,175 @@ def test_burst_of_queued_goals_leaves_the_executor_free(ros, client_factory):
     assert all(x.error_code.value not in (ErrorCode.BUSY, ErrorCode.CANCELED,
                                           ErrorCode.UNKNOWN) for x in results)
     assert planner.solves == 8
+
+
+# ------------------------------------------------------------------------------------------------
+# topic goals: each ends in exactly one Plan on ~/plan (issue 19, point 4)
+# ------------------------------------------------------------------------------------------------
+def test_every_topic_goal_ends_in_exactly_one_plan_with_its_code(ros, monkeypatch):
+    """Rejected (validation, BUSY), preempted, failed (the solve raises) and shut-down topic
+    goals each get one Plan with their request id, status and ErrorCode; a solved one its plan
+    with the trajectory."""
+    import ciscvx_core.pipeline as pipeline
+    real_solve = pipeline.solve
+
+    def solve(task, settings=None, **kw):
+        if settings.seed == 99:
+            raise RuntimeError('injected bug in the solve')
+        return real_solve(task, settings, **kw)
+    monkeypatch.setattr(pipeline, 'solve', solve)
+    planner = make_planner(ros, goal_policy='reject')
+    plans = subscribe(ros, 'plan_log', Plan, '/planner/plan', DEEP_PLAN)
+    pub = ros.node('goal_publisher').create_publisher(GoalState, '/planner/goal', qos.GOAL)
+    assert ros.wait_for(lambda: pub.get_subscription_count() > 0, 10.0)
+
+    def running(rid):
+        return ros.wait_for(lambda: planner.scheduler.running is not None
+                            and planner.scheduler.running.request_id == rid, 30.0)
+
+    pub.publish(goal_msg('long', **LONG))
+    assert running('long')
+    pub.publish(goal_msg('busy'))                      # policy reject: BUSY
+    bad = goal_msg('bad')
+    bad.robot = 'hexapod'
+    pub.publish(bad)                                   # validation: UNKNOWN_ROBOT
+    assert ros.wait_for(lambda: len(plans) == 2, 10.0)
+    assert planner.set_parameters([Parameter('goal_policy', value='preempt')])[0].successful
+    pub.publish(goal_msg('boom', seed=99))             # preempts 'long'; its solve raises
+    assert ros.wait_for(lambda: len(plans) == 4, 30.0)
+    assert planner.set_parameters([Parameter('goal_policy', value='queue')])[0].successful
+    pub.publish(goal_msg('long2', **LONG))
+    assert running('long2')
+    pub.publish(goal_msg('queued'))
+    assert ros.wait_for(lambda: len(planner.scheduler.queued) == 1, 10.0)
+    planner.close()                                    # both end: CANCELED
+    assert ros.wait_for(lambda: len(plans) == 6, 10.0)
+    time.sleep(0.3)
+    got = {p.request_id: p for p in plans}
+    assert len(plans) == len(got) == 6, [p.request_id for p in plans]
+    expected = {'busy': (Plan.STATUS_INVALID_GOAL, ErrorCode.BUSY, False),
+                'bad': (Plan.STATUS_INVALID_GOAL, ErrorCode.UNKNOWN_ROBOT, False),
+                'long': (Plan.STATUS_CANCELED, ErrorCode.PREEMPTED, True),
+                'boom': (Plan.STATUS_NUMERICAL_ERROR, ErrorCode.UNKNOWN, False),
+                'long2': (Plan.STATUS_CANCELED, ErrorCode.CANCELED, True),
+                'queued': (Plan.STATUS_CANCELED, ErrorCode.CANCELED, False)}
+    for rid, (status, code, solved) in expected.items():
+        p = got[rid]
+        assert (p.status, p.error_code.value) == (status, code), (rid, p.status_text, p.message)
+        assert not p.valid and p.message and p.status_text == convert.PLAN_STATUS_TEXT[status]
+        assert (len(p.joint_trajectory.points) > 0) == solved, rid
+    assert 'busy with long' in got['busy'].message
+    assert 'injected bug' in got['boom'].message
+    assert 'shut' in got['queued'].message
+
+
+# ------------------------------------------------------------------------------------------------
+# preload (issue 19, point 5)
+# ------------------------------------------------------------------------------------------------
+def sinusoid_goal(request_id, amplitude=0.03, wavelength=1.3, **overrides):
+    """A goal on sinusoidal terrain from the standing pose lifted onto it."""
+    from ciscvx_core.dynamics.terrain import Terrain
+    from ciscvx_core.pipeline import preload_qpos, robot_model
+    q0 = [float(v) for v in preload_qpos(robot_model('monopod'),
+                                         Terrain('sinusoid', amplitude, wavelength))]
+    g = goal_msg(request_id, **overrides)
+    g.terrain.type, g.terrain.amplitude, g.terrain.wavelength = 'sinusoid', amplitude, wavelength
+    g.initial_qpos = q0
+    g.goal_qpos = [q0[0] + 0.2, math.nan, math.nan, math.nan]
+    return g
+
+
+def test_after_preload_a_sinusoid_goal_pays_no_compile(ros, client_factory):
+    planner = make_planner(ros, preload_terrains=['flat', 'sinusoid'])
+    assert planner.preload_failed == {}
+    assert set(planner.preloaded) == {('monopod', 'flat'), ('monopod', 'sinusoid')}
+    preload_s = planner.preloaded[('monopod', 'sinusoid')]
+    client = client_factory()
+    r = client.wait_result(client.send(sinusoid_goal('sine', max_iterations=1)), 120.0).result
+    assert r.error_code.value not in (ErrorCode.UNKNOWN, ErrorCode.INVALID_STATE), r.error_msg
+    compile_s = r.plan.stats.compile_time_s
+    print(f'\nsinusoid preload {preload_s:.2f} s; the first sinusoid goal compiled '
+          f'{compile_s:.3f} s')
+    # kernels already in this process (an earlier test) make the preload itself quick
+    assert compile_s < max(0.25 * preload_s, 0.5), (compile_s, preload_s)
+
+
+def test_a_failed_preload_is_logged_and_the_ready_line_says_so(ros, monkeypatch, capfd):
+    import ciscvx_core.pipeline as pipeline
+    real_preload = pipeline.preload
+
+    def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):
+        if 'sinusoid' in terrain_kinds:
+            raise RuntimeError('injected kernel failure')
+        return real_preload(robot, settings, terrain_kinds)
+    monkeypatch.setattr(pipeline, 'preload', preload)
+    planner = make_planner(ros, preload_terrains=['flat', 'sinusoid'])
+    assert set(planner.preloaded) == {('monopod', 'flat')}
+    assert 'injected kernel failure' in planner.preload_failed[('monopod', 'sinusoid')]
+    text = ''.join(capfd.readouterr())
+    assert 'preloading monopod on sinusoid terrain FAILED' in text, text[-3000:]
+    ready = [line for line in text.splitlines() if 'planner ready' in line]
+    assert len(ready) == 1, text[-3000:]
+    assert 'preloaded monopod/flat' in ready[0]
+    assert 'preload FAILED for monopod/sinusoid' in ready[0]
+    assert 'preloaded monopod/flat, monopod/sinusoid' not in ready[0]
+
+
+def test_preload_tasks_start_on_the_terrain_for_every_robot():
+    from ciscvx_core import dynamics as dyn
+    from ciscvx_core.pipeline import PRELOAD_CLEARANCE, preload_task, robot_model
+    from ciscvx_core.robots import ROBOT_NAMES
+    for robot in ROBOT_NAMES:
+        model = robot_model(robot)
+        for kind in ('flat', 'sinusoid'):
+            task = preload_task(model, kind)          # make_task validated it
+            q, v = dyn.from_mujoco(model, task.initial_qpos, task.initial_qvel)
+            sd = dyn.contact_kinematics(model, task.terrain, q, v).sd
+            assert float(min(sd)) > 0.5 * PRELOAD_CLEARANCE, (robot, kind, sd)
+            assert float(min(sd)) < 0.05, (robot, kind, sd)     # lifted just enough
+
+
+# ------------------------------------------------------------------------------------------------
+# logs (issue 19, point 6)
+# ------------------------------------------------------------------------------------------------
+def test_log_text_escapes_control_characters_and_cuts():
+    assert convert.log_text('plain id') == 'plain id'
+    assert convert.log_text('a\nb\r\tc\x1b[31m') == 'a\\nb\\r\\tc\\x1b[31m'
+    assert convert.log_text('line\u2028sep\udc80') == 'line\\u2028sep\\udc80'
+    assert convert.log_text('x' * 100, 10) == 'xxxxxxx...'
+    t0 = time.perf_counter()
+    out = convert.log_text('\n' * 10 ** 6)
+    assert time.perf_counter() - t0 < 0.05
+    assert len(out) <= convert.LOG_LIMIT and '\n' not in out and out.endswith('...')
+
+
+def test_outside_text_in_log_lines_is_cut_and_escaped(ros, client_factory, capfd):
+    """A request id, robot name and override key with newlines, carriage returns, terminal
+    escapes and 100 kB each: every log line of their goals (action and topic; rejected and
+    solved) stays one short line."""
+    planner = make_planner(ros)
+    client = client_factory()
+    evil = 'EVIL-ID\nINJECTED line\r\x1b[31m' + 'x' * 100_000
+    bad_robot = goal_msg(evil)
+    bad_robot.robot = 'hexa\nINJECTED robot' + 'y' * 100_000
+    bad_key = goal_msg(evil)
+    bad_key.solver_overrides = [KeyValue(key='speed\nINJECTED key' + 'z' * 100_000, value='1')]
+    capfd.readouterr()
+    for goal in (bad_robot, bad_key, goal_msg(evil, max_iterations=1)):
+        client.wait_result(client.send(goal), 60.0)
+    plans = subscribe(ros, 'plan_log', Plan, '/planner/plan', DEEP_PLAN)
+    pub = ros.node('goal_publisher').create_publisher(GoalState, '/planner/goal', qos.GOAL)
+    assert ros.wait_for(lambda: pub.get_subscription_count() > 0, 10.0)
+    pub.publish(bad_robot)
+    assert ros.wait_for(lambda: any(p.status == Plan.STATUS_INVALID_GOAL for p in plans), 10.0)
+    time.sleep(0.3)
+    text = ''.join(capfd.readouterr())
+    lines = text.splitlines()
+    ours = [line for line in lines if 'EVIL-ID' in line]
+    assert len(ours) >= 4, text[-3000:]       # two rejections, the solve, the topic goal
+    assert not [line for line in lines if line.lstrip().startswith('INJECTED')], \
+        'a newline of the input split a log line'
+    assert max(len(line) for line in lines) < 1000, max(len(line) for line in lines)
+    assert '\x1b' not in text and '\r' not in text
+    assert 'x' * 100 not in text and 'y' * 600 not in text and 'z' * 600 not in text
+    assert planner.solves == 1 and client.robot_info().success

@@ -87,7 +87,8 @@ def knee_range():
 
 class RecordingPlanner:
     """A PlannerNode subclass (made on first use, after rclpy is imported) that records the
-    order in which goals were submitted and, at each cancel request, the running job's last
+    order in which goals were taken by the scheduler's policy (``submitted``), the answers of
+    each request id (``answers``), and, at each cancel request, the running job's last
     iteration; nothing else changes."""
 
     _cls = None
@@ -100,13 +101,21 @@ class RecordingPlanner:
             class _Recording(PlannerNode):
                 def __init__(self, *a, **kw):
                     self.submitted, self.cancels, self.finished = [], [], {}
+                    self.answers = {}
                     super().__init__(*a, **kw)
+                    submit = self.scheduler.submit
 
-                def _submit(self, job):
-                    err = super()._submit(job)
-                    if err is None:
-                        self.submitted.append(job.request_id)
-                    return err
+                    def recording_submit(job):     # the intake thread calls this
+                        err = submit(job)
+                        if err is None:
+                            self.submitted.append(job.request_id)
+                        return err
+                    self.scheduler.submit = recording_submit
+
+                def _answer(self, job, result):
+                    self.answers.setdefault(job.request_id, []).append(
+                        result.error_code.value)
+                    return super()._answer(job, result)
 
                 def _on_cancel(self, goal_handle):
                     running = self.scheduler.running
@@ -147,6 +156,18 @@ def clients(ros):
 def plan_log(ros, name='plan_log'):
     """Every Plan published on /planner/plan (deep reliable queue: none is missed)."""
     return subscribe(ros, name, Plan, '/planner/plan', PLAN_LOG)
+
+
+def plan_answers(ros, name='plan_answers'):
+    """(request_id, status, error code, valid, has trajectory) of every Plan on /planner/plan
+    (deep reliable queue), kept small: no message is retained."""
+    node = ros.node(name)
+    got = []
+    node.create_subscription(
+        Plan, '/planner/plan', lambda p: got.append((p.request_id, p.status, p.error_code.value,
+                                                     p.valid, len(p.joint_trajectory.points))),
+        PLAN_LOG)
+    return got
 
 
 def check_never_valid_unless_converged(plans):
@@ -358,7 +379,8 @@ def junk_goals(draw):
 
 def test_malformed_goals_get_error_codes_and_leave_node_and_memory_intact(ros, clients):
     """Every malformed GoalState (action and topic) is answered with a validation ErrorCode and
-    a readable message; nothing is solved or published; the node serves afterwards; and memory
+    a readable message (a topic goal: one Plan on ~/plan, STATUS_INVALID_GOAL, the same code as
+    the action goal got); nothing is solved; the node serves afterwards; and memory
     does not grow: after a warm-up round of the same goals, gc and the action server's result
     timeout (1 s here, so retained results are not counted), ROUNDS more rounds (~360 action
     goals, as many on the topic) must add less than RSS_BOUND_MIB of RSS, i.e. under ~22 KiB
@@ -368,11 +390,11 @@ def test_malformed_goals_get_error_codes_and_leave_node_and_memory_intact(ros, c
     ROUNDS, RSS_BOUND_MIB = 8, 8.0
     planner = RecordingPlanner.make(ros, result_timeout_s=1.0)
     client = clients()
-    plans = plan_log(ros)
+    plans = plan_answers(ros)
     pub = ros.node('goal_publisher').create_publisher(GoalState, '/planner/goal', qos.GOAL)
     assert ros.wait_for(lambda: pub.get_subscription_count() > 0, 10.0)
     base = planner._base_settings
-    sent = []
+    sent, topic = [], []         # topic: (request id, the action's code) per topic goal
 
     def ask(goal, expected):
         res = client.wait_result(client.send(goal), timeout=20.0)
@@ -382,7 +404,16 @@ def test_malformed_goals_get_error_codes_and_leave_node_and_memory_intact(ros, c
         assert res.status == ABORTED
         assert r.plan.status == Plan.STATUS_INVALID_GOAL and not r.plan.valid
         assert r.plan.error_code.value == r.error_code.value
-        pub.publish(goal)          # the same goal on the topic: logged and dropped
+        pub.publish(goal)          # the same goal on the topic: one Plan with that code
+        topic.append((goal.request_id, r.error_code.value))
+
+    def check_topic_answers():
+        assert ros.wait_for(lambda: len(plans) >= len(topic), 20.0), (len(plans), len(topic))
+        time.sleep(0.2)
+        assert len(plans) == len(topic)             # exactly one each, in the order sent
+        for (rid, code), (prid, status, pcode, valid, points) in zip(topic, plans):
+            assert prid == rid or (not rid and prid.startswith('topic-')), (rid, prid)
+            assert (status, pcode, valid, points) == (Plan.STATUS_INVALID_GOAL, code, False, 0)
 
     @examples(45)
     @given(case=st.one_of(malformed_goals(), junk_goals()))
@@ -397,7 +428,7 @@ def test_malformed_goals_get_error_codes_and_leave_node_and_memory_intact(ros, c
     time.sleep(0.3)
     assert planner.solves == 0 and planner.submitted == [] and not planner.scheduler.queued
     assert planner._jobs == {} and planner._base_settings is base     # nothing changed
-    assert plans == [], 'a rejected goal must not publish a plan'
+    check_topic_answers()
     assert client.robot_info().success
 
     # memory: a warm-up round, then four rounds, RSS after gc
@@ -417,7 +448,8 @@ def test_malformed_goals_get_error_codes_and_leave_node_and_memory_intact(ros, c
     print(f'\nRSS over {n} malformed goals (+ as many on the topic): {rss0:.1f} -> '
           f'{rss1:.1f} MiB ({1024 * (rss1 - rss0) / n:+.1f} KiB per goal)')
     assert rss1 - rss0 < RSS_BOUND_MIB, (rss0, rss1)
-    assert planner.solves == 0 and plans == []
+    assert planner.solves == 0
+    check_topic_answers()
     # and the node still solves
     r = client.wait_result(client.send(goal_msg('after-malformed', **QUICK)), 60.0).result
     assert r.plan.request_id == 'after-malformed' and r.error_code.value not in VALIDATION_CODES
@@ -755,6 +787,141 @@ def test_burst_under_policy_preempt(ros, clients):
     check_never_valid_unless_converged(plans)
     assert plans and plans[-1].request_id == last
     assert 2 <= planner.solves <= 7
+
+
+# ------------------------------------------------------------------------------------------------
+# bursts of 100 goals sent at once, idle planner (issue 19, point 1), action and topic
+# ------------------------------------------------------------------------------------------------
+BURST, BURST_CLIENTS = 100, 4
+SOLVE_CODES = {code for o, (_, code) in convert.OUTCOME_CODES.items() if o.kind == 'solve'}
+BURST_CODES = {   # what a valid goal of a burst may get under each policy
+    'reject': (SOLVE_CODES - {ErrorCode.CANCELED}) | {ErrorCode.BUSY},
+    'queue': (SOLVE_CODES - {ErrorCode.CANCELED}) | {ErrorCode.BUSY},
+    'preempt': (SOLVE_CODES - {ErrorCode.CANCELED}) | {ErrorCode.PREEMPTED},
+}
+
+
+def burst_goals(prefix):
+    """BURST tiny goals (one SCP iteration, ~0.1 s): every 10th has an unknown robot and every
+    10th (offset) an unknown solver override. Returns [(goal, expected code or None)]."""
+    out = []
+    for k in range(BURST):
+        g = goal_msg(f'{prefix}-{k}', max_iterations=1)
+        expected = None
+        if k % 10 == 3:
+            g.robot, expected = 'hexapod', ErrorCode.UNKNOWN_ROBOT
+        elif k % 10 == 7:
+            g.solver_overrides = [KeyValue(key='speed', value='1')]
+            expected = ErrorCode.INVALID_SOLVER_OVERRIDE
+        out.append((g, expected))
+    return out
+
+
+def percentile(values, q):
+    return float(np.percentile(np.asarray(values, dtype=float), q)) if values else math.nan
+
+
+@pytest.mark.parametrize('policy', ['reject', 'queue', 'preempt'])
+def test_a_burst_of_100_action_goals_is_answered_exactly_once(ros, clients, policy):
+    """100 goals sent at once from 4 clients to an idle planner: every one is accepted and gets
+    exactly one result with a typed ErrorCode (never UNKNOWN): its validation code, or a solve
+    outcome / BUSY (reject; queue with queue_size 4) / PREEMPTED (preempt). Nothing is lost
+    (before issue 19: the services' depth of 10 lost 9-10 of 20)."""
+    planner = RecordingPlanner.make(ros, goal_policy=policy, queue_size=4)
+    cs = [clients(f'burst{k}') for k in range(BURST_CLIENTS)]
+    goals = burst_goals(policy)
+    expected = {g.request_id: code for g, code in goals}
+    parts = [goals[k::BURST_CLIENTS] for k in range(BURST_CLIENTS)]
+    t0 = time.monotonic()
+    sent = send_concurrently([
+        (lambda c=c, part=part: [(g.request_id, time.monotonic(), c.send(g)) for g, _ in part])
+        for c, part in zip(cs, parts)])
+    outs = [x for batch in sent for x in batch]
+    assert len(outs) == BURST
+
+    def answered():
+        return sum(o['result'] is not None for _, _, o in outs)
+    ros.wait_for(lambda: answered() == BURST, 90.0, period=0.05)
+    wall = time.monotonic() - t0
+    lost = [rid for rid, _, o in outs if o['result'] is None]
+    unaccepted = [rid for rid, _, o in outs if o['handle'] is None or not o['handle'].accepted]
+    assert not lost and not unaccepted, (f'{len(lost)} of {BURST} lost', lost[:5],
+                                         unaccepted[:5])
+    codes, times = {}, []
+    for rid, t_sent, o in outs:
+        r = o['result'].result
+        code = r.error_code.value
+        codes[convert.error_name(code)] = codes.get(convert.error_name(code), 0) + 1
+        times.append(o['result_at'] - t_sent)
+        assert code in ALL_CODES and code != ErrorCode.UNKNOWN, (rid, code, r.error_msg)
+        assert r.plan.request_id == rid and r.plan.error_code.value == code
+        if expected[rid] is not None:
+            assert code == expected[rid], (rid, convert.error_name(code), r.error_msg)
+        else:
+            assert code in BURST_CODES[policy], (rid, convert.error_name(code), r.error_msg)
+        if code != ErrorCode.NONE:
+            check_readable(r.error_msg)
+    # the planner answered each request once, and nothing else
+    assert ros.wait_for(lambda: len(planner.answers) == BURST, 5.0)
+    assert {rid: len(a) for rid, a in planner.answers.items()} == {rid: 1 for rid in expected}
+    # a solve ran for each goal with a solve outcome, or preempted with a partial trajectory
+    ran = [rid for rid, _, o in outs if o['result'].result.error_code.value in SOLVE_CODES
+           or len(o['result'].result.plan.joint_trajectory.points) > 0]
+    assert ran and planner.solves == len(ran)
+    assert set(ran) <= set(planner.submitted)
+    if policy == 'reject':
+        assert codes.get('BUSY', 0) > 0
+    elif policy == 'queue':
+        assert codes.get('BUSY', 0) > 0
+        assert all('queue full' in o['result'].result.error_msg for _, _, o in outs
+                   if o['result'].result.error_code.value == ErrorCode.BUSY)
+    else:
+        assert codes.get('PREEMPTED', 0) > 0 and 'BUSY' not in codes
+        last = planner.submitted[-1]           # the newest goal survives
+        assert next(o for rid, _, o in outs if rid == last)['result'].result.error_code.value \
+            not in (ErrorCode.PREEMPTED, ErrorCode.BUSY)
+    assert planner.scheduler.alive and cs[0].robot_info().success
+    print(f'\nburst of {BURST} ({policy}): all answered in {wall:.1f} s; answer time p50 '
+          f'{percentile(times, 50):.2f} s, p99 {percentile(times, 99):.2f} s; '
+          f'{planner.solves} solves; codes {dict(sorted(codes.items()))}')
+    assert wall < 90.0
+
+
+def test_a_burst_of_100_topic_goals_gets_one_plan_each(ros):
+    """100 goals published at once on ~/goal (queue, queue_size 4): each request id gets
+    exactly one Plan on ~/plan with its status and typed code (validation, BUSY, or a solve
+    with its trajectory); none is lost."""
+    planner = RecordingPlanner.make(ros, goal_policy='queue', queue_size=4)
+    plans = plan_answers(ros)
+    pubs = [ros.node(f'burst_pub{k}').create_publisher(GoalState, '/planner/goal', qos.GOAL)
+            for k in range(2)]
+    assert ros.wait_for(lambda: all(p.get_subscription_count() > 0 for p in pubs), 10.0)
+    goals = burst_goals('topic')
+    expected = {g.request_id: code for g, code in goals}
+    send_concurrently([(lambda p=p, k=k: [p.publish(g) for g, _ in goals[k::2]])
+                       for k, p in enumerate(pubs)])
+    ros.wait_for(lambda: len(plans) >= BURST, 90.0, period=0.05)
+    time.sleep(0.5)
+    by_id = {}
+    for rid, status, code, valid, points in plans:
+        by_id.setdefault(rid, []).append((status, code, valid, points))
+    missing = sorted(set(expected) - set(by_id), key=lambda r: int(r.split('-')[1]))
+    assert not missing, f'{len(missing)} topic goals without a plan: {missing[:5]}'
+    assert {rid: len(v) for rid, v in by_id.items()} == {rid: 1 for rid in expected}
+    codes = {}
+    for rid, [(status, code, valid, points)] in by_id.items():
+        codes[convert.error_name(code)] = codes.get(convert.error_name(code), 0) + 1
+        assert code in ALL_CODES and code != ErrorCode.UNKNOWN, (rid, code)
+        assert valid == (code == ErrorCode.NONE)
+        if expected[rid] is not None:
+            assert (status, code, points) == (Plan.STATUS_INVALID_GOAL, expected[rid], 0), rid
+        elif code == ErrorCode.BUSY:
+            assert (status, points) == (Plan.STATUS_INVALID_GOAL, 0), rid
+        else:
+            assert code in SOLVE_CODES and points > 0, (rid, convert.error_name(code))
+    assert codes.get('BUSY', 0) > 0 and planner.solves > 0 and planner.scheduler.alive
+    print(f'\ntopic burst of {BURST}: {planner.solves} solves; codes '
+          f'{dict(sorted(codes.items()))}')
 
 
 # ------------------------------------------------------------------------------------------------

@@ -247,6 +247,158 @@ def test_every_job_is_answered_exactly_once_under_concurrent_submits(policy):
         assert not any(j.outcome is Outcome.BUSY for j in jobs)
 
 
+# ------------------------------------------------------------------------------------------------
+# the intake: admit() does no work in the caller; prepare_fn runs on the intake thread
+# ------------------------------------------------------------------------------------------------
+class Preparer:
+    """``prepare_fn``: records the thread and order; jobs named ``bad*`` fail validation,
+    ``bug*`` raise; each takes ``delay`` s, or waits for ``gate`` when one is given."""
+
+    def __init__(self, delay=0.0, gate=None):
+        self.delay, self.gate = delay, gate
+        self.seen, self.threads = [], set()
+        self.preparing = threading.Event()
+
+    def __call__(self, job):
+        self.seen.append(job.name)
+        self.threads.add(threading.current_thread().name)
+        self.preparing.set()
+        if self.gate is not None:
+            assert self.gate.wait(10.0)
+        time.sleep(self.delay)
+        if job.name.startswith('bad'):
+            return Outcome.INVALID_STATE, f'{job.name} is not a goal'
+        if job.name.startswith('bug'):
+            raise RuntimeError('injected validation bug')
+        return None
+
+
+def test_admit_returns_at_once_and_prepares_in_arrival_order_on_the_intake_thread():
+    prep = Preparer(delay=0.05)
+    solver, done = Solver(), Recorder()
+    solver.gate.set()
+    sched = Scheduler(solver, 'queue', 8, on_done=done, prepare_fn=prep)
+    jobs = [Job(n) for n in ('a', 'bad1', 'b', 'c')]
+    t0 = time.monotonic()
+    assert all(sched.admit(j) is None for j in jobs)
+    assert time.monotonic() - t0 < 0.05        # four 50 ms validations ran elsewhere
+    assert all(j.done.wait(5.0) for j in jobs)
+    assert prep.seen == ['a', 'bad1', 'b', 'c'] and prep.threads == {'planner-solve-intake'}
+    assert jobs[1].outcome is Outcome.INVALID_STATE and 'not a goal' in jobs[1].message
+    assert solver.started == ['a', 'b', 'c']
+    assert all(len(v) == 1 for v in done.ends.values()) and len(done.ends) == 4
+    with pytest.raises(ValueError, match='submitted before'):
+        sched.admit(jobs[0])
+    sched.close()
+
+
+def test_the_policy_applies_after_preparation():
+    solver, done = Solver(), Recorder()
+    sched = Scheduler(solver, 'reject', on_done=done, prepare_fn=Preparer())
+    a = Job('a')
+    assert sched.admit(a) is None and solver.running.wait(5.0)
+    b = Job('b')
+    assert sched.admit(b) is None and b.done.wait(5.0)
+    assert b.outcome is Outcome.BUSY and 'busy with a' in b.message
+    solver.gate.set()
+    assert a.done.wait(5.0) and a.result == ('solved', 'a')
+    sched.close()
+
+
+def test_a_prepare_fn_that_raises_is_an_internal_error_and_the_intake_lives_on():
+    logged = []
+    sched = Scheduler(lambda job: 'ok', prepare_fn=Preparer(), log=logged.append)
+    bug, after = Job('bug'), Job('after')
+    sched.admit(bug)
+    sched.admit(after)
+    assert after.done.wait(5.0) and after.result == 'ok'
+    assert bug.outcome is Outcome.INTERNAL_ERROR and 'injected validation bug' in bug.message
+    assert any('injected validation bug' in line for line in logged) and sched.alive
+    sched.close()
+
+
+def test_cancel_reaches_jobs_waiting_for_or_in_the_intake():
+    gate = threading.Event()
+    prep = Preparer(gate=gate)
+    solver, done = Solver(), Recorder()
+    solver.gate.set()
+    sched = Scheduler(solver, 'queue', on_done=done, prepare_fn=prep)
+    a, b = Job('a'), Job('b')
+    sched.admit(a)
+    sched.admit(b)
+    assert prep.preparing.wait(5.0) and a.state == 'preparing'
+    assert sched.admitted == (b,)
+    assert sched.cancel(b) == 'admitted'
+    assert b.done.is_set() and b.outcome is Outcome.CANCELED and 'admitted' in b.message
+    assert sched.cancel(a) == 'preparing' and not a.done.is_set()
+    gate.set()
+    assert a.done.wait(5.0) and a.outcome is Outcome.CANCELED
+    assert solver.started == [] and prep.seen == ['a']
+    assert all(len(v) == 1 for v in done.ends.values())
+    sched.close()
+
+
+def test_close_ends_the_jobs_of_the_intake_and_a_full_intake_answers_busy():
+    gate = threading.Event()
+    prep = Preparer(gate=gate)
+    done = Recorder()
+    sched = Scheduler(lambda job: 'ok', on_done=done, prepare_fn=prep, intake_size=2)
+    first, w1, w2, over = Job('first'), Job('w1'), Job('w2'), Job('over')
+    for j in (first, w1, w2):
+        assert sched.admit(j) is None
+        if j is first:
+            assert prep.preparing.wait(5.0)     # taken by the intake: no longer waiting
+    assert sched.admit(over) is Outcome.BUSY and 'intake full' in over.message
+    closer = threading.Thread(target=sched.close, kwargs=dict(timeout=5.0))
+    closer.start()
+    assert wait(lambda: w1.done.is_set() and w2.done.is_set())
+    assert w1.outcome is Outcome.SHUTDOWN and w2.outcome is Outcome.SHUTDOWN
+    gate.set()                                   # the one being prepared ends SHUTDOWN too
+    closer.join(10.0)
+    assert first.outcome is Outcome.SHUTDOWN and not sched.alive
+    late = Job('late')
+    assert sched.admit(late) is Outcome.SHUTDOWN and 'shutting down' in late.message
+    assert all(len(v) == 1 for v in done.ends.values()) and len(done.ends) == 5
+
+
+@pytest.mark.parametrize('policy', GOAL_POLICIES)
+def test_a_burst_of_admitted_jobs_is_answered_exactly_once(policy):
+    """100 jobs admitted from 4 threads at once (some invalid, some canceled), a close at the
+    end: each ends once, with a result or a typed outcome; none is lost."""
+    def solve(job):
+        time.sleep(0.002)
+        return job.name
+
+    done = Recorder()
+    sched = Scheduler(solve, policy, queue_size=4, on_done=done,
+                      prepare_fn=Preparer(delay=0.0005))
+    jobs = [Job(f'bad{k}' if k % 7 == 0 else f'j{k}') for k in range(100)]
+    barrier = threading.Barrier(4)
+
+    def client(part):
+        barrier.wait()
+        for k, job in enumerate(part):
+            assert sched.admit(job) is None
+            if k % 5 == 4:
+                sched.cancel(part[k - 2])
+
+    threads = [threading.Thread(target=client, args=(jobs[i::4],)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30.0)
+    assert wait(lambda: all(j.done.is_set() for j in jobs), 30.0)
+    sched.close(timeout=10.0)
+    assert sorted(done.ends) == sorted(j.name for j in jobs)
+    assert all(len(ends) == 1 for ends in done.ends.values())
+    allowed = {None, Outcome.BUSY, Outcome.PREEMPTED, Outcome.CANCELED, Outcome.INVALID_STATE}
+    for j in jobs:
+        assert j.outcome in allowed, (j.name, j.outcome)
+        invalid = j.name.startswith('bad') and j.outcome is not Outcome.CANCELED
+        assert (j.outcome is Outcome.INVALID_STATE) == invalid
+        assert (j.result == j.name) == (j.outcome is None)
+
+
 def test_configure_rejects_unknown_policies():
     sched = Scheduler(lambda job: None)
     with pytest.raises(ValueError, match='goal policy'):

@@ -1,4 +1,5 @@
-"""Small message helpers: durations, labelled multiarrays, joint trajectories, short texts."""
+"""Small message helpers: durations, labelled multiarrays, joint trajectories, short texts and
+texts for log lines."""
 import array
 
 import numpy as np
@@ -7,6 +8,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 MESSAGE_LIMIT = 500
+LOG_LIMIT = 80
 
 
 def short(text, limit=MESSAGE_LIMIT):
@@ -14,6 +16,22 @@ def short(text, limit=MESSAGE_LIMIT):
     short) whatever a client sent, e.g. a robot name of a megabyte."""
     text = str(text)
     return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
+def log_text(text, limit=LOG_LIMIT):
+    """``text`` fit for one log line: every character that is not printable (newlines, carriage
+    returns, tabs, terminal escapes, line separators, lone surrogates) written as its ``repr``
+    escape, then cut to ``limit`` characters (``...`` marks a cut). Only the first ``limit``
+    characters are looked at, so a request id of a megabyte costs nothing.
+
+    ``log_text('a\\nb') == 'a\\\\nb'``; ``log_text('x' * 100, 10) == 'xxxxxxx...'``.
+    """
+    text = str(text)
+    head = text[:limit]
+    out = ''.join(c if c.isprintable() else repr(c)[1:-1] for c in head)
+    if len(text) > limit or len(out) > limit:
+        out = out[:max(limit - 3, 0)] + '...'
+    return out
 
 
 def seconds_to_duration(t):

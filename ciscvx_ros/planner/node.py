@@ -7,16 +7,30 @@ thread), one solve, and the outputs ``~/plan`` (Plan) and ``~/joint_trajectory``
 (JointTrajectory), transient local. The service ``~/get_robot_info`` answers from
 ``convert.fill_robot_info``.
 
-Threading: executor callbacks never solve. For the action, the accepted-goal callback validates
-and submits; the goal stays ACCEPTED (and occupies no executor thread) while it waits; the
-scheduler's ``on_start`` starts its execution (``goal_handle.execute()``), and the execute
-callback waits for the job's answer on one executor thread and sets the terminal state. A goal
-that ends before it runs (rejected, canceled, preempted, shut down) is executed at once with its
-result ready. Cancel, preemption and shutdown reach a running solve through the core's
-``should_stop`` hook, polled between SCP iterations; the per-goal time limit is the core's own
-``time_limit_s``: ``solver.time_limit_s`` caps every goal, and a goal's override may only lower it
+Every goal gets exactly one answer: an action goal its result (solved, or with the ErrorCode of
+why it was not: validation, BUSY, PREEMPTED, CANCELED, an internal error), a topic goal one
+``Plan`` on ``~/plan`` with its request id, status and ErrorCode (a goal that was not solved gets
+a plan without trajectory, and nothing on ``~/joint_trajectory``).
+
+Threading: executor callbacks never solve and never validate. The goal, cancel and result
+services keep a deep request queue (``qos.ACTION_SERVICES``) and accept every goal at once; the
+accepted-goal callback (and the topic callback) only hands the goal to the scheduler's intake
+(:meth:`~.scheduler.Scheduler.admit`), whose thread validates the goals in arrival order and
+submits them, so a burst of goals is acknowledged at the rate the executor takes requests. The
+goal stays ACCEPTED (and occupies no executor thread) while it waits; the scheduler's
+``on_start`` starts its execution (``goal_handle.execute()``), and the execute callback waits for
+the job's answer on one executor thread and sets the terminal state. A goal that ends before it
+runs (rejected, canceled, preempted, shut down) is executed at once with its result ready.
+Cancel, preemption and shutdown reach a running solve through the core's ``should_stop`` hook,
+polled between SCP iterations; the per-goal time limit is the core's own ``time_limit_s``:
+``solver.time_limit_s`` caps every goal, and a goal's override may only lower it
 (:func:`~.scheduler.capped_time_limit`).
+
+Logs: whatever came from outside (request ids, robot names, validation messages that quote
+override keys, exception texts) goes through :func:`~ciscvx_ros.convert.log_text` (cut,
+control characters escaped), so every such log line stays one short line.
 """
+import hashlib
 import itertools
 import math
 import os
@@ -30,6 +44,7 @@ from ciscvx_interfaces.srv import GetRobotInfo
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
@@ -41,10 +56,36 @@ from .. import convert, params, qos
 from ..spin import spin_node
 from .scheduler import GOAL_POLICIES, Job, Scheduler, capped_time_limit
 
+#: longest wait for the readers of ``~/plan`` to acknowledge a plan, s (see ``_publish_plan``)
+ACK_WAIT_S = 0.5
+
+#: default ``result_timeout_s``, s: chosen from the soak at 10 goals/s (docs/reliability.md)
+RESULT_TIMEOUT_S = 60.0
+
+#: outcomes of a goal that ended without a solve and was not rejected (logged at info level)
+_ENDED = {Outcome.PREEMPTED: 'preempted', Outcome.CANCELED: 'canceled',
+          Outcome.SHUTDOWN: 'ended by the shutdown', Outcome.INTERNAL_ERROR: 'failed'}
+
+
+NAME_LIMIT = 120      # characters of a request id kept in a folder name
+
 
 def output_folder(output_dir, request_id):
-    """Where the planner writes the files of ``request_id`` under ``output_dir``."""
-    return os.path.join(output_dir, safe_name(request_id, 'goal'))
+    """Where the planner writes the files of ``request_id`` under ``output_dir``: its
+    ``safe_name``; one longer than ``NAME_LIMIT`` characters is cut and gets a hash of the
+    whole id (a file name has at most 255 bytes)."""
+    name = safe_name(request_id, 'goal')
+    if len(name) > NAME_LIMIT:
+        digest = hashlib.sha1(str(request_id).encode('utf-8', 'surrogatepass')).hexdigest()
+        name = f'{name[:NAME_LIMIT]}-{digest[:12]}'
+    return os.path.join(output_dir, name)
+
+
+def _trace(lines=30, width=300):
+    """The current exception's traceback for a log: its last ``lines`` lines, each escaped and
+    cut to ``width`` characters (an exception text can quote a client's input)."""
+    text = traceback.format_exc().splitlines()[-lines:]
+    return '\n'.join(convert.log_text(line, width) for line in text)
 
 
 class GoalJob(Job):
@@ -53,7 +94,8 @@ class GoalJob(Job):
     _ids = itertools.count(1)
 
     def __init__(self, goal, source, goal_handle=None):
-        super().__init__(goal.request_id or f'{source}-{next(GoalJob._ids)}')
+        name = goal.request_id or f'{source}-{next(GoalJob._ids)}'
+        super().__init__(name, label=convert.log_text(name))
         self.goal = goal
         self.source = source                 # 'action' | 'topic'
         self.goal_handle = goal_handle
@@ -61,6 +103,7 @@ class GoalJob(Job):
         self.released = False                # goal_handle.execute() called
         self.iteration = 0                   # last SCP iteration reported by the running solve
         self.answer = None                   # PlanTrajectory.Result
+        self.published = False               # a Plan of this goal went out on ~/plan
         self.answered = threading.Event()
         self.received = time.monotonic()
 
@@ -94,6 +137,8 @@ class PlannerNode(Node):
         self._inflight_cond = threading.Condition(self._lock)
         self._jobs = {}                      # goal id (bytes) -> job, until its execute runs
         self.solves = 0                      # finished solves (tests, diagnostics)
+        self.preloaded = {}                  # (robot, terrain kind) -> seconds, preloaded
+        self.preload_failed = {}             # (robot, terrain kind) -> why it failed
         self._preload()
 
         group = ReentrantCallbackGroup()
@@ -103,21 +148,23 @@ class PlannerNode(Node):
                                                   callback_group=group)
         self._info_srv = self.create_service(GetRobotInfo, '~/get_robot_info', self._on_info,
                                              callback_group=group)
+        self.scheduler = Scheduler(self._solve, self._param('goal_policy'),
+                                   self._param('queue_size'), on_start=self._release,
+                                   on_done=self._on_job_done, log=self._log_error,
+                                   prepare_fn=self._validate, intake_size=qos.BURST_DEPTH)
         # Goal, cancel and result requests are handled one at a time (goals are queued in the
-        # order they arrive); the execute callbacks run as executor tasks outside this group.
+        # order they arrive), each in well under a millisecond of Python; the execute callbacks
+        # run as executor tasks outside this group.
         self._action = ActionServer(
             self, PlanTrajectory, '~/plan_trajectory', execute_callback=self._execute,
             goal_callback=self._on_goal_request, cancel_callback=self._on_cancel,
             handle_accepted_callback=self._on_accepted,
             callback_group=MutuallyExclusiveCallbackGroup(),
-            result_timeout=int(math.ceil(self._param('result_timeout_s'))))
-        self.scheduler = Scheduler(self._solve, self._param('goal_policy'),
-                                   self._param('queue_size'), on_start=self._release,
-                                   on_done=self._on_job_done, log=self.get_logger().error)
+            result_timeout=int(math.ceil(self._param('result_timeout_s'))),
+            **qos.ACTION_SERVICES)
         self.get_logger().info(
-            f'planner ready in {time.perf_counter() - t_start:.1f} s '
-            f'(robots {", ".join(self._robots) or "none"} preloaded; goal policy '
-            f'{self._param("goal_policy")})')
+            f'planner ready in {time.perf_counter() - t_start:.1f} s ({self._preload_summary()}'
+            f'; goal policy {self._param("goal_policy")})')
 
     # -------------------------------------------------------------------------------- parameters
     def _declare_parameters(self):
@@ -132,9 +179,10 @@ class PlannerNode(Node):
                        'what a goal that arrives during a solve gets', choices=GOAL_POLICIES)
         params.declare(self, 'queue_size', 8, 'most goals waiting behind the running one '
                        '(policy queue); more are answered BUSY', lo=1, hi=1000)
-        params.declare(self, 'result_timeout_s', 3600.0, 'how long the action server keeps a '
-                       'finished goal\'s result, s (longer than the longest solve)', lo=1.0,
-                       hi=1e7, read_only=True)
+        params.declare(self, 'result_timeout_s', RESULT_TIMEOUT_S, 'how long the action '
+                       'server keeps a goal\'s result, s from its acceptance (a client that '
+                       'asks for the result later gets none; memory grows with goal rate x '
+                       'this)', lo=1.0, hi=1e7, read_only=True)
         params.declare(self, 'output_dir', '', 'write summary.json, solution.npz and figures of '
                        'each solve under <output_dir>/<request_id>/ (empty = none)')
         params.declare(self, 'write_figures', True, 'with output_dir: also write the HTML figures')
@@ -192,16 +240,33 @@ class PlannerNode(Node):
 
     # -------------------------------------------------------------------------------- start-up
     def _preload(self):
+        """Compile the kernels of every robot x terrain kind (``pipeline.preload``), each on its
+        own: one that fails is logged as an error naming both, and the others still load."""
         from ciscvx_core.pipeline import preload
         for robot in self._robots:
-            try:
-                spent = preload(robot, self._base_settings, tuple(self._terrains))
-            except Exception as exc:   # a broken kernel must not keep the node from serving
-                self.get_logger().error(f'preloading {robot} failed (goals for it will compile '
-                                        f'on demand): {exc!r}')
-                continue
-            self.get_logger().info(
-                f'preloaded {robot}: ' + ', '.join(f'{k} {v:.1f} s' for k, v in spent.items()))
+            for kind in self._terrains:
+                try:
+                    spent = preload(robot, self._base_settings, (kind,))[kind]
+                except Exception as exc:   # a broken kernel must not keep the node from serving
+                    why = convert.log_text(repr(exc), 300)
+                    self.preload_failed[(robot, kind)] = why
+                    self.get_logger().error(
+                        f'preloading {robot} on {kind} terrain FAILED (its goals will compile '
+                        f'on demand): {why}\n{_trace()}')
+                    continue
+                self.preloaded[(robot, kind)] = spent
+                self.get_logger().info(f'preloaded {robot} on {kind} terrain in {spent:.1f} s')
+
+    def _preload_summary(self):
+        """What the ready line says about the preload: what was loaded and what failed."""
+        def names(keys):
+            return ', '.join(f'{r}/{k}' for r, k in keys)
+        if not self._robots or not self._terrains:
+            return 'nothing preloaded'
+        text = f'preloaded {names(self.preloaded) or "nothing"}'
+        if self.preload_failed:
+            text += f'; preload FAILED for {names(self.preload_failed)} (see the errors above)'
+        return text
 
     # -------------------------------------------------------------------------------- validation
     def _validate(self, job):
@@ -215,24 +280,20 @@ class PlannerNode(Node):
         except TaskError as exc:
             return exc.code, convert.short(exc.message)
         except Exception as exc:   # a validation bug must still answer the goal, and say so
-            self.get_logger().error(f'{convert.short(job.request_id, 80)}: validation raised '
-                                    f'{exc!r}\n{traceback.format_exc()}')
+            self.get_logger().error(f'{job.label}: validation raised '
+                                    f'{convert.log_text(repr(exc), 300)}\n{_trace()}')
             return Outcome.INTERNAL_ERROR, convert.short(f'cannot validate the goal: {exc!r}')
         limit = capped_time_limit(base.time_limit_s, settings.time_limit_s)
         job.task, job.settings, job.model = task, settings.replace(time_limit_s=limit), model
         return None
 
+    def _log_error(self, text):
+        """The scheduler's error log: a message and a traceback, each line escaped and cut."""
+        lines = str(text).splitlines() or ['']
+        lines = lines[:1] + lines[1:][-30:]
+        self.get_logger().error('\n'.join(convert.log_text(line, 300) for line in lines))
+
     # -------------------------------------------------------------------------------- answers
-    def _submit(self, job):
-        """Validate and hand ``job`` to the scheduler; None when it waits for the worker, else
-        (ErrorCode, message) of its answer."""
-        err = self._validate(job)
-        if err is not None:
-            self._answer(job, self._unsolved(job, *err))
-            return job.answer.error_code.value, err[1]
-        if self.scheduler.submit(job) is not None:
-            return job.answer.error_code.value, job.answer.error_msg
-        return None
 
     def _unsolved(self, job, outcome, message):
         """The action result of a goal that ends without a solve (``outcome`` says why)."""
@@ -243,11 +304,39 @@ class PlannerNode(Node):
                                      planning_time_s=time.monotonic() - job.received, plan=plan)
 
     def _on_job_done(self, job):
-        """Scheduler callback: answer a job that ended (solved, or with an Outcome)."""
+        """Scheduler callback: answer a job that ended (solved, or with an Outcome); a topic goal
+        that was not solved gets its plan without trajectory on ``~/plan``."""
         if job.outcome is None:
             self._answer(job, job.result)
             return
-        self._answer(job, self._unsolved(job, job.outcome, convert.short(job.message)))
+        result = self._unsolved(job, job.outcome, convert.short(job.message))
+        self._log_unsolved(job, result)
+        if job.source == 'topic' and not job.published:
+            job.published = True
+            self._publish_plan(result.plan)
+        self._answer(job, result)
+
+    def _publish_plan(self, plan):
+        """Publish ``plan`` on ``~/plan`` and wait (at most ``ACK_WAIT_S``) until every reader
+        acknowledged it: the topic keeps the last plan only (transient local, depth 1), so a
+        burst of answers would otherwise overwrite one a reader had not received yet."""
+        self._plan_pub.publish(plan)
+        try:
+            self._plan_pub.wait_for_all_acked(Duration(seconds=ACK_WAIT_S))
+        except Exception as exc:   # a publisher being destroyed
+            self.get_logger().debug(f'waiting for ~/plan acknowledgements failed: {exc!r}')
+
+    def _log_unsolved(self, job, result):
+        where = ' on ~/goal' if job.source == 'topic' else ''
+        text = (f'goal {job.label}{where} {_ENDED.get(job.outcome, "rejected")}: '
+                f'{convert.error_name(result.error_code)}: '
+                f'{convert.log_text(result.error_msg, convert.MESSAGE_LIMIT)}')
+        if job.outcome is Outcome.INTERNAL_ERROR:
+            self.get_logger().error(text)
+        elif job.outcome in _ENDED:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
 
     def _answer(self, job, result):
         job.answer = result
@@ -264,14 +353,15 @@ class PlannerNode(Node):
         try:
             job.goal_handle.execute()
         except Exception as exc:   # a goal handle of a server being destroyed
-            self.get_logger().warning(f'{job.request_id}: cannot start its execution: {exc!r}')
+            self.get_logger().warning(f'{job.label}: cannot start its execution: '
+                                      f'{convert.log_text(repr(exc), 300)}')
 
     # -------------------------------------------------------------------------------- the solve
     def _solve(self, job):
         """The scheduler's ``solve_fn``: solve, publish, write the files; the action result."""
         from ciscvx_core.pipeline import solve
         log = self.get_logger()
-        log.info(f'{job.request_id}: solving {job.task.robot} on {job.task.terrain.kind} '
+        log.info(f'{job.label}: solving {job.task.robot} on {job.task.terrain.kind} '
                  f'(nodes {job.settings.nodes}, substeps {job.settings.substeps}, horizon '
                  f'[{job.task.t_min:g}, {job.task.t_max:g}] s)')
 
@@ -285,21 +375,23 @@ class PlannerNode(Node):
                     j_px=float(rec.J_px), j_ep=float(rec.J_ep), cost=float(rec.cost),
                     elapsed_s=float(rec.elapsed_s)))
             except Exception as exc:   # a vanished client must not end the solve
-                log.debug(f'{job.request_id}: feedback failed: {exc!r}')
+                log.debug(f'{job.label}: feedback failed: {convert.log_text(repr(exc), 300)}')
 
         t0 = time.perf_counter()
         result = solve(job.task, job.settings, model=job.model, callback=feedback,
                        should_stop=job.should_stop)
         plan = convert.plan_to_msg(result, job.request_id, stamp=self.get_clock().now().to_msg(),
                                    frame_id=self._param('frame_id'), preempted=job.preempted)
-        self._plan_pub.publish(plan)
+        job.published = True
+        self._publish_plan(plan)
         self._traj_pub.publish(plan.joint_trajectory)
         self.solves += 1
         code = plan.error_code.value
         (log.info if code == ErrorCode.NONE else log.warning)(
-            f'{job.request_id}: {result.status} after {result.iterations} iterations, '
+            f'{job.label}: {result.status} after {result.iterations} iterations, '
             f'{result.solve_time_s:.2f} s (compile {result.compile_time_s:.1f} s), final time '
-            f'{result.final_time_s:.3f} s, valid {plan.valid}: {plan.message}')
+            f'{result.final_time_s:.3f} s, valid {plan.valid}: '
+            f'{convert.log_text(plan.message, convert.MESSAGE_LIMIT)}')
         self._write_outputs(job, result)      # before the answer: it names files that exist
         return PlanTrajectory.Result(error_code=ErrorCode(value=code), error_msg=plan.message,
                                      planning_time_s=time.perf_counter() - t0, plan=plan)
@@ -312,44 +404,49 @@ class PlannerNode(Node):
             from ciscvx_core.io.outputs import write_outputs
             paths = write_outputs(result, output_folder(out, job.request_id),
                                   figures=bool(self._param('write_figures')))
-            self.get_logger().info(f'{job.request_id}: wrote {", ".join(paths)}')
+            self.get_logger().info(f'{job.label}: wrote '
+                                   f'{convert.log_text(", ".join(paths), 1000)}')
         except Exception as exc:
-            self.get_logger().warning(f'{job.request_id}: writing outputs failed: {exc!r}')
+            self.get_logger().warning(f'{job.label}: writing outputs failed: '
+                                      f'{convert.log_text(repr(exc), 300)}')
 
     # -------------------------------------------------------------------------------- inputs
     def _on_goal(self, msg):
+        """A ``~/goal`` message: to the intake (its answer is one Plan on ``~/plan``)."""
+        job = None
         try:
             job = GoalJob(msg, 'topic')
-            err = self._submit(job)
-            if err:
-                self.get_logger().warning(f'goal {convert.short(job.request_id, 80)} on ~/goal '
-                                          f'rejected: {convert.error_name(err[0])}: {err[1]}')
+            self.scheduler.admit(job)
         except Exception as exc:
-            self.get_logger().error(f'~/goal callback failed: {exc!r}')
+            self.get_logger().error(f'~/goal callback failed: {convert.log_text(repr(exc), 300)}'
+                                    f'\n{_trace()}')
+            if job is not None and not job.published:
+                job.published = True
+                self._publish_plan(self._unsolved(
+                    job, Outcome.INTERNAL_ERROR, convert.short(f'internal error: {exc!r}')).plan)
 
     def _on_goal_request(self, goal_request):
-        # Validation happens after acceptance so that a rejected goal still gets its error code.
+        # Every goal is accepted at once; validation runs after acceptance (on the scheduler's
+        # intake thread), so that a rejected goal still gets its error code.
         return GoalResponse.ACCEPT
 
     def _on_accepted(self, goal_handle):
-        """Validate and submit an accepted action goal (no executor thread waits for it)."""
+        """Hand an accepted action goal to the scheduler's intake (validation and the goal
+        policy run there; no executor thread waits for it)."""
         job = None
         try:
             job = GoalJob(goal_handle.request.goal, 'action', goal_handle)
             with self._lock:
                 self._jobs[bytes(goal_handle.goal_id.uuid)] = job
-            err = self._submit(job)
-            if err:
-                self.get_logger().warning(f'goal {convert.short(job.request_id, 80)} rejected: '
-                                          f'{convert.error_name(err[0])}: {err[1]}')
+            self.scheduler.admit(job)
         except Exception as exc:
-            self.get_logger().error(f'accepting a goal failed: {exc!r}\n'
-                                    f'{traceback.format_exc()}')
+            self.get_logger().error(f'accepting a goal failed: '
+                                    f'{convert.log_text(repr(exc), 300)}\n{_trace()}')
             if job is None:
                 goal_handle.execute()
             elif not job.answered.is_set():
                 self._answer(job, self._unsolved(job, Outcome.INTERNAL_ERROR,
-                                                 f'internal error: {exc!r}'))
+                                                 convert.short(f'internal error: {exc!r}')))
 
     def _on_cancel(self, goal_handle):
         try:
@@ -358,7 +455,7 @@ class PlannerNode(Node):
             if job is not None:
                 self.scheduler.cancel(job)   # queued: answered now; running: stops next iteration
         except Exception as exc:
-            self.get_logger().error(f'cancel callback failed: {exc!r}')
+            self.get_logger().error(f'cancel callback failed: {convert.log_text(repr(exc), 300)}')
         return CancelResponse.ACCEPT
 
     def _execute(self, goal_handle):
@@ -385,7 +482,8 @@ class PlannerNode(Node):
                 goal_handle.abort()
             return result
         except Exception as exc:
-            self.get_logger().error(f'execute failed: {exc!r}\n{traceback.format_exc()}')
+            self.get_logger().error(f'execute failed: {convert.log_text(repr(exc), 300)}\n'
+                                    f'{_trace()}')
             try:
                 goal_handle.abort()
             except Exception:
