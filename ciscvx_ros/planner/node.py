@@ -393,10 +393,10 @@ class PlannerNode(Node):
         plan = convert.plan_to_msg(result, job.request_id, stamp=self.get_clock().now().to_msg(),
                                    frame_id=self._param('frame_id'), preempted=job.preempted)
         job.published = True
+        self.solves += 1                      # counted before a listener can see the plan
         self._publish_plan(plan)
         self._traj_pub.publish(plan.joint_trajectory)
         self._publish_extras(plan, result.plan)
-        self.solves += 1
         code = plan.error_code.value
         (log.info if code == ErrorCode.NONE else log.warning)(
             f'{job.label}: {result.status} after {result.iterations} iterations, '
