@@ -9,4 +9,3 @@ planner:
     preload_terrains: [flat, sinusoid]
     goal_policy: queue                # reject | queue | preempt
     solver.time_limit_s: 300.0        # per goal, s (a goal may only lower it); 0 = none
-    result_timeout_s: 3600.0          # keep results of finished goals an hour

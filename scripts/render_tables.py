@@ -132,6 +132,25 @@ def answered_of_sent(d):
     return f"{c['answered']} / {c['sent']}"
 
 
+def topic_answered_of_sent(d):
+    c = d['counts']
+    return f"{c['topic_answered']} / {c['topic']}"
+
+
+def bursts(d):
+    return f"{d['counts']['bursts']} × {d['settings']['burst_size']}"
+
+
+def oversized_sent(d):
+    """Oversized goals of all kinds (``oversized_keys``, ``_request_id``, ``_qpos``)."""
+    return sum(v['sent'] for k, v in d['by_kind'].items() if k.startswith('oversized_'))
+
+
+def answer_times(d):
+    a = d['answer_s']
+    return f"{a['p50']:.2f} / {d['p99_answer_s']:.2f} / {a['max']:.2f}"
+
+
 # ------------------------------------------------------------------------------------------------
 # specs
 # ------------------------------------------------------------------------------------------------
@@ -233,19 +252,29 @@ TABLES = {
             Column('pass', 'ok', yes_no),
         ),
         missing='The table appears when they are.'),
-    # docs/reliability.md: the soak run
+    # docs/reliability.md: the soak runs, one per result_timeout_s (the default's is soak.json)
     'soak': Table(
-        rows=(('soak', 'soak.json'),), label='figure', transpose=True,
-        command=('python scripts/soak.py --result-timeout 30 --json '
+        rows=(('`result_timeout_s` 30 s', 'soak_result_timeout_30.json'),
+              ('60 s (the default)', 'soak.json'),
+              ('300 s', 'soak_result_timeout_300.json')),
+        label='figure', transpose=True,
+        command=('python scripts/soak.py --result-timeout 60 --json '
                  'benchmarks/results/soak.json'),
+        note=('The other columns: the same with `--result-timeout 30 --json '
+              'benchmarks/results/soak_result_timeout_30.json`, and with 300.'),
         columns=(
-            Column('traffic [s]', 'duration_s', fixed(0)),
+            Column('traffic [s]', 'traffic_s', fixed(0)),
+            Column('goals per second (action and topic)', 'goals_per_s', fixed(1)),
             Column('clients', 'settings.clients', integer),
             Column('goal policy', 'settings.policy', code),
             Column('planner `result_timeout_s` [s]', 'settings.result_timeout_s', fixed(0)),
+            Column('bursts × goals sent at once', bursts),
+            Column('oversized goals sent', oversized_sent, integer),
             Column('action goals answered / sent', answered_of_sent),
-            Column('action goals failed', 'counts.failed', integer),
-            Column('topic goals', 'counts.topic', integer),
+            Column('action goals lost', 'lost', integer),
+            Column('action goals failed (wrong answer or lost)', 'counts.failed', integer),
+            Column('topic goals answered / sent', topic_answered_of_sent),
+            Column('answer time p50 / p99 / max [s]', answer_times),
             Column('client-side errors', 'counts.client_errors', integer),
             Column('valid goals sent', 'by_kind.valid.sent', integer),
             Column('malformed goals sent', 'by_kind.malformed.sent', integer),

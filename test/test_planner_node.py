@@ -657,14 +657,15 @@ def test_preload_tasks_start_on_the_terrain_for_every_robot():
 # logs (issue 19, point 6)
 # ------------------------------------------------------------------------------------------------
 def test_log_text_escapes_control_characters_and_cuts():
-    assert convert.log_text('plain id') == 'plain id'
-    assert convert.log_text('a\nb\r\tc\x1b[31m') == 'a\\nb\\r\\tc\\x1b[31m'
-    assert convert.log_text('line\u2028sep\udc80') == 'line\\u2028sep\\udc80'
-    assert convert.log_text('x' * 100, 10) == 'xxxxxxx...'
+    from ciscvx_ros.convert.messages import LOG_LIMIT, log_text
+    assert log_text('plain id') == 'plain id'
+    assert log_text('a\nb\r\tc\x1b[31m') == 'a\\nb\\r\\tc\\x1b[31m'
+    assert log_text('line\u2028sep\udc80') == 'line\\u2028sep\\udc80'
+    assert log_text('x' * 100, 10) == 'xxxxxxx...'
     t0 = time.perf_counter()
-    out = convert.log_text('\n' * 10 ** 6)
+    out = log_text('\n' * 10 ** 6)
     assert time.perf_counter() - t0 < 0.05
-    assert len(out) <= convert.LOG_LIMIT and '\n' not in out and out.endswith('...')
+    assert len(out) <= LOG_LIMIT and '\n' not in out and out.endswith('...')
 
 
 def test_outside_text_in_log_lines_is_cut_and_escaped(ros, client_factory, capfd):

@@ -7,15 +7,14 @@
 * :mod:`.plans`: ``SolveResult`` -> ``Plan`` message (:func:`plan_to_msg`, :func:`empty_plan`)
   and ``Plan`` message -> ``ciscvx_core.plan.Plan`` (:func:`plan_from_msg`);
 * :mod:`.robot_info`: ``GetRobotInfo`` of a model (:func:`fill_robot_info`);
-* :mod:`.messages`: durations, multiarrays, joint trajectories, :func:`short`, :func:`log_text`.
+* :mod:`.messages`: durations, multiarrays, joint trajectories, :func:`short`.
 
 Nothing here touches a node: every function is pure and unit-tested without a ROS graph.
 """
 from .goals import (goal_from_task_file, overrides_from_msg, task_from_goal,  # noqa: F401
                     terrain_from_msg)
-from .messages import (LOG_LIMIT, MESSAGE_LIMIT, duration_to_seconds,  # noqa: F401
-                       joint_trajectory, log_text, multiarray, multiarray_to_numpy,
-                       seconds_to_duration, short)
+from .messages import (MESSAGE_LIMIT, duration_to_seconds, joint_trajectory,  # noqa: F401
+                       multiarray, multiarray_to_numpy, seconds_to_duration, short)
 from .outcomes import (ERROR_NAMES, OUTCOME_CODES, PLAN_STATUS_TEXT, codes,  # noqa: F401
                        error_name, status_text)
 from .plans import PlanError, empty_plan, plan_from_msg, plan_to_msg  # noqa: F401

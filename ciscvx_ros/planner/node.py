@@ -27,7 +27,7 @@ polled between SCP iterations; the per-goal time limit is the core's own ``time_
 (:func:`~.scheduler.capped_time_limit`).
 
 Logs: whatever came from outside (request ids, robot names, validation messages that quote
-override keys, exception texts) goes through :func:`~ciscvx_ros.convert.log_text` (cut,
+override keys, exception texts) goes through :func:`~ciscvx_ros.convert.messages.log_text` (cut,
 control characters escaped), so every such log line stays one short line.
 """
 import hashlib
@@ -53,6 +53,7 @@ from ciscvx_core.io.paths import safe_name
 from ciscvx_core.outcome import Outcome
 
 from .. import convert, params, qos
+from ..convert.messages import log_text
 from ..spin import spin_node
 from .scheduler import GOAL_POLICIES, Job, Scheduler, capped_time_limit
 
@@ -85,7 +86,7 @@ def _trace(lines=30, width=300):
     """The current exception's traceback for a log: its last ``lines`` lines, each escaped and
     cut to ``width`` characters (an exception text can quote a client's input)."""
     text = traceback.format_exc().splitlines()[-lines:]
-    return '\n'.join(convert.log_text(line, width) for line in text)
+    return '\n'.join(log_text(line, width) for line in text)
 
 
 class GoalJob(Job):
@@ -95,7 +96,7 @@ class GoalJob(Job):
 
     def __init__(self, goal, source, goal_handle=None):
         name = goal.request_id or f'{source}-{next(GoalJob._ids)}'
-        super().__init__(name, label=convert.log_text(name))
+        super().__init__(name, label=log_text(name))
         self.goal = goal
         self.source = source                 # 'action' | 'topic'
         self.goal_handle = goal_handle
@@ -248,7 +249,7 @@ class PlannerNode(Node):
                 try:
                     spent = preload(robot, self._base_settings, (kind,))[kind]
                 except Exception as exc:   # a broken kernel must not keep the node from serving
-                    why = convert.log_text(repr(exc), 300)
+                    why = log_text(repr(exc), 300)
                     self.preload_failed[(robot, kind)] = why
                     self.get_logger().error(
                         f'preloading {robot} on {kind} terrain FAILED (its goals will compile '
@@ -281,7 +282,7 @@ class PlannerNode(Node):
             return exc.code, convert.short(exc.message)
         except Exception as exc:   # a validation bug must still answer the goal, and say so
             self.get_logger().error(f'{job.label}: validation raised '
-                                    f'{convert.log_text(repr(exc), 300)}\n{_trace()}')
+                                    f'{log_text(repr(exc), 300)}\n{_trace()}')
             return Outcome.INTERNAL_ERROR, convert.short(f'cannot validate the goal: {exc!r}')
         limit = capped_time_limit(base.time_limit_s, settings.time_limit_s)
         job.task, job.settings, job.model = task, settings.replace(time_limit_s=limit), model
@@ -291,10 +292,9 @@ class PlannerNode(Node):
         """The scheduler's error log: a message and a traceback, each line escaped and cut."""
         lines = str(text).splitlines() or ['']
         lines = lines[:1] + lines[1:][-30:]
-        self.get_logger().error('\n'.join(convert.log_text(line, 300) for line in lines))
+        self.get_logger().error('\n'.join(log_text(line, 300) for line in lines))
 
     # -------------------------------------------------------------------------------- answers
-
     def _unsolved(self, job, outcome, message):
         """The action result of a goal that ends without a solve (``outcome`` says why)."""
         plan = convert.empty_plan(job.request_id, outcome, message,
@@ -330,7 +330,7 @@ class PlannerNode(Node):
         where = ' on ~/goal' if job.source == 'topic' else ''
         text = (f'goal {job.label}{where} {_ENDED.get(job.outcome, "rejected")}: '
                 f'{convert.error_name(result.error_code)}: '
-                f'{convert.log_text(result.error_msg, convert.MESSAGE_LIMIT)}')
+                f'{log_text(result.error_msg, convert.MESSAGE_LIMIT)}')
         if job.outcome is Outcome.INTERNAL_ERROR:
             self.get_logger().error(text)
         elif job.outcome in _ENDED:
@@ -354,7 +354,7 @@ class PlannerNode(Node):
             job.goal_handle.execute()
         except Exception as exc:   # a goal handle of a server being destroyed
             self.get_logger().warning(f'{job.label}: cannot start its execution: '
-                                      f'{convert.log_text(repr(exc), 300)}')
+                                      f'{log_text(repr(exc), 300)}')
 
     # -------------------------------------------------------------------------------- the solve
     def _solve(self, job):
@@ -375,7 +375,7 @@ class PlannerNode(Node):
                     j_px=float(rec.J_px), j_ep=float(rec.J_ep), cost=float(rec.cost),
                     elapsed_s=float(rec.elapsed_s)))
             except Exception as exc:   # a vanished client must not end the solve
-                log.debug(f'{job.label}: feedback failed: {convert.log_text(repr(exc), 300)}')
+                log.debug(f'{job.label}: feedback failed: {log_text(repr(exc), 300)}')
 
         t0 = time.perf_counter()
         result = solve(job.task, job.settings, model=job.model, callback=feedback,
@@ -391,7 +391,7 @@ class PlannerNode(Node):
             f'{job.label}: {result.status} after {result.iterations} iterations, '
             f'{result.solve_time_s:.2f} s (compile {result.compile_time_s:.1f} s), final time '
             f'{result.final_time_s:.3f} s, valid {plan.valid}: '
-            f'{convert.log_text(plan.message, convert.MESSAGE_LIMIT)}')
+            f'{log_text(plan.message, convert.MESSAGE_LIMIT)}')
         self._write_outputs(job, result)      # before the answer: it names files that exist
         return PlanTrajectory.Result(error_code=ErrorCode(value=code), error_msg=plan.message,
                                      planning_time_s=time.perf_counter() - t0, plan=plan)
@@ -405,10 +405,10 @@ class PlannerNode(Node):
             paths = write_outputs(result, output_folder(out, job.request_id),
                                   figures=bool(self._param('write_figures')))
             self.get_logger().info(f'{job.label}: wrote '
-                                   f'{convert.log_text(", ".join(paths), 1000)}')
+                                   f'{log_text(", ".join(paths), 1000)}')
         except Exception as exc:
             self.get_logger().warning(f'{job.label}: writing outputs failed: '
-                                      f'{convert.log_text(repr(exc), 300)}')
+                                      f'{log_text(repr(exc), 300)}')
 
     # -------------------------------------------------------------------------------- inputs
     def _on_goal(self, msg):
@@ -418,7 +418,7 @@ class PlannerNode(Node):
             job = GoalJob(msg, 'topic')
             self.scheduler.admit(job)
         except Exception as exc:
-            self.get_logger().error(f'~/goal callback failed: {convert.log_text(repr(exc), 300)}'
+            self.get_logger().error(f'~/goal callback failed: {log_text(repr(exc), 300)}'
                                     f'\n{_trace()}')
             if job is not None and not job.published:
                 job.published = True
@@ -441,7 +441,7 @@ class PlannerNode(Node):
             self.scheduler.admit(job)
         except Exception as exc:
             self.get_logger().error(f'accepting a goal failed: '
-                                    f'{convert.log_text(repr(exc), 300)}\n{_trace()}')
+                                    f'{log_text(repr(exc), 300)}\n{_trace()}')
             if job is None:
                 goal_handle.execute()
             elif not job.answered.is_set():
@@ -455,7 +455,7 @@ class PlannerNode(Node):
             if job is not None:
                 self.scheduler.cancel(job)   # queued: answered now; running: stops next iteration
         except Exception as exc:
-            self.get_logger().error(f'cancel callback failed: {convert.log_text(repr(exc), 300)}')
+            self.get_logger().error(f'cancel callback failed: {log_text(repr(exc), 300)}')
         return CancelResponse.ACCEPT
 
     def _execute(self, goal_handle):
@@ -482,7 +482,7 @@ class PlannerNode(Node):
                 goal_handle.abort()
             return result
         except Exception as exc:
-            self.get_logger().error(f'execute failed: {convert.log_text(repr(exc), 300)}\n'
+            self.get_logger().error(f'execute failed: {log_text(repr(exc), 300)}\n'
                                     f'{_trace()}')
             try:
                 goal_handle.abort()
