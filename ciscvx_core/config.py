@@ -17,6 +17,8 @@ import math
 import numbers
 from dataclasses import dataclass
 
+from .limits import short_repr
+
 SECTIONS = ('transcription', 'scp', 'refine', 'clarabel', 'verify', 'experimental')
 EXPERIMENTAL = 'experimental'
 
@@ -83,11 +85,9 @@ def _num(v):
 
 
 def _show(value):
-    """``repr(value)`` cut to 40 characters (an int of 4300+ digits has no repr)."""
-    try:
-        return f'{value!r:.40}'
-    except ValueError:
-        return f'an integer of {value.bit_length()} bits'
+    """``repr(value)`` cut to 40 characters, for any value (``limits.short_repr``: a nested
+    list or an int of 4300+ digits has no plain repr)."""
+    return short_repr(value, 40)
 
 
 def _spec(name):
@@ -102,7 +102,8 @@ def unknown_message(names):
     ``difflib`` search over at most :data:`_UNKNOWN_SHOWN` names, each cut to 40 characters, so
     a mapping of any size is rejected in constant time)."""
     import difflib
-    shown = [str(n)[:40] for n in list(names)[:_UNKNOWN_SHOWN]]
+    names = list(names)
+    shown = [n[:40] if isinstance(n, str) else _show(n) for n in names[:_UNKNOWN_SHOWN]]
     hints = sorted({m for u in shown for m in difflib.get_close_matches(u, SOLVER_SETTINGS, n=3)})
     hint = f'; did you mean {", ".join(hints)}?' if hints else ''
     more = f' and {len(names) - len(shown)} more' if len(names) > len(shown) else ''

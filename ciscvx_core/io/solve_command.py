@@ -36,12 +36,13 @@ def parse_overrides(items):
 
 def run(args):
     from ..pipeline import robot_model, solve
-    from ..transcription.task import TaskError
+    from ..transcription.task import TaskError, check_discretization
     from .outputs import write_outputs
     from .tasks import load_task_file
     try:
         task, settings, model = load_task_file(args.task, robot_model)
         settings = settings.replace(**parse_overrides(args.set))
+        check_discretization(model, task, settings)     # with the --set values too
     except (TaskError, ValueError) as exc:
         print(f'solve: {exc}', file=sys.stderr)
         return 2

@@ -11,8 +11,8 @@
 
 Nothing here touches a node: every function is pure and unit-tested without a ROS graph.
 """
-from .goals import (goal_from_task_file, overrides_from_msg, task_from_goal,  # noqa: F401
-                    terrain_from_msg)
+from .goals import (check_goal_size, goal_from_task_file, overrides_from_msg,  # noqa: F401
+                    task_from_goal, terrain_from_msg)
 from .messages import (MESSAGE_LIMIT, duration_to_seconds, joint_trajectory,  # noqa: F401
                        multiarray, multiarray_to_numpy, seconds_to_duration, short)
 from .outcomes import (ERROR_NAMES, OUTCOME_CODES, PLAN_STATUS_TEXT, codes,  # noqa: F401

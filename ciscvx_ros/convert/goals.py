@@ -4,15 +4,59 @@ a goal), and a task file -> ``GoalState`` for the demo and the tests (:func:`goa
 import math
 import os
 
+from ciscvx_core import limits
 from ciscvx_core.config import SolverSettings
 from ciscvx_core.dynamics.terrain import Terrain as CoreTerrain
 from ciscvx_core.outcome import Outcome
 from ciscvx_core.robots import ROBOT_NAMES
-from ciscvx_core.transcription.task import TaskError, make_task
+from ciscvx_core.transcription.task import TaskError, check_discretization, make_task
 from ciscvx_interfaces.msg import GoalState, Terrain
 from diagnostic_msgs.msg import KeyValue
 
 from .messages import short
+
+
+def check_goal_size(goal):
+    """The size limits of :mod:`ciscvx_core.limits` on a ``GoalState``, before anything of it
+    is parsed (constant time but for the override loop, itself bounded by its length check):
+    ``request_id`` (``INVALID_TASK``), the robot name (``UNKNOWN_ROBOT``), the terrain type
+    (``UNKNOWN_TERRAIN``), the number of solver overrides and their key and value lengths
+    (``INVALID_SOLVER_OVERRIDE``). Raises ``TaskError``."""
+    if len(goal.request_id) > limits.MAX_ID_LENGTH:
+        raise TaskError(Outcome.INVALID_TASK, f'request_id has {len(goal.request_id)} '
+                        f'characters, at most {limits.MAX_ID_LENGTH} allowed')
+    if len(goal.robot) > limits.MAX_WORD_LENGTH:
+        raise TaskError(Outcome.UNKNOWN_ROBOT, f'robot name of {len(goal.robot)} characters '
+                        f'(at most {limits.MAX_WORD_LENGTH}); known: {", ".join(ROBOT_NAMES)}')
+    if len(goal.terrain.type) > limits.MAX_WORD_LENGTH:
+        raise TaskError(Outcome.UNKNOWN_TERRAIN, f'terrain type of {len(goal.terrain.type)} '
+                        f'characters (at most {limits.MAX_WORD_LENGTH}); known: flat, sinusoid')
+    overrides = goal.solver_overrides
+    if len(overrides) > limits.MAX_SOLVER_OVERRIDES:
+        raise TaskError(Outcome.INVALID_SOLVER_OVERRIDE,
+                        f'{len(overrides)} solver overrides, at most '
+                        f'{limits.MAX_SOLVER_OVERRIDES} allowed (ciscvx_core/limits.py)')
+    for kv in overrides:
+        if len(kv.key) > limits.MAX_OVERRIDE_KEY_LENGTH:
+            raise TaskError(Outcome.INVALID_SOLVER_OVERRIDE,
+                            f'solver override key {short(kv.key, 40)!r} has {len(kv.key)} '
+                            f'characters, at most {limits.MAX_OVERRIDE_KEY_LENGTH} allowed')
+        if len(kv.value) > limits.MAX_OVERRIDE_VALUE_LENGTH:
+            raise TaskError(Outcome.INVALID_SOLVER_OVERRIDE,
+                            f'solver override {short(kv.key, 40)!r}: a value of '
+                            f'{len(kv.value)} characters, at most '
+                            f'{limits.MAX_OVERRIDE_VALUE_LENGTH} allowed')
+
+
+def _check_lengths(goal, model):
+    """A state vector longer than the robot's ``nq`` / ``nv`` is ``INVALID_STATE`` before
+    any entry is converted (the exact lengths are ``make_task``'s)."""
+    for field, need in (('initial_qpos', model.nq_mj), ('initial_qvel', model.nv_mj),
+                        ('goal_qpos', model.nq_mj), ('goal_qvel', model.nv_mj)):
+        n = len(getattr(goal, field))
+        if n > need:
+            raise TaskError(Outcome.INVALID_STATE, f'{field.replace("_", " ")} has {n} '
+                            f'entries, the robot needs {need}')
 
 
 def overrides_from_msg(key_values):
@@ -51,14 +95,19 @@ def _floats_or_none(values):
 def task_from_goal(goal, load_model, base_settings=None):
     """Validated ``(Task, SolverSettings, RobotModel)`` of a ``GoalState``.
 
-    Checked in this order (the first failure is the one reported): the solver overrides' keys,
-    the robot name, the override values (``SolverSettings.from_dict(overrides, base=
-    base_settings)``), the terrain, then ``make_task`` (state lengths and values, joint limits,
-    the start above the terrain, the horizon). Empty ``initial_qvel`` means zeros, empty
-    ``goal_qpos``/``goal_qvel`` all free, NaN entries free coordinates.
+    Checked in this order (the first failure is the one reported): the sizes
+    (:func:`check_goal_size`: string lengths, the number of overrides), the solver overrides'
+    keys, the robot name, the override values (``SolverSettings.from_dict(overrides, base=
+    base_settings)``), the state vectors not longer than the robot's, the terrain, then
+    ``make_task`` (terrain bounds, state lengths and values, joint limits, the physical bounds
+    of :mod:`ciscvx_core.limits`, the horizon, the start above the terrain), last
+    ``check_discretization`` (the Runge-Kutta substep of the settings). Empty
+    ``initial_qvel`` means zeros, empty ``goal_qpos``/``goal_qvel`` all free, NaN entries free
+    coordinates.
     ``load_model(name, settings)`` returns the ``RobotModel`` (``pipeline.robot_model`` caches
     them). Raises ``TaskError`` whose ``code`` is a task :class:`Outcome`.
     """
+    check_goal_size(goal)
     overrides = overrides_from_msg(goal.solver_overrides)
     robot = goal.robot.strip()
     if robot not in ROBOT_NAMES:
@@ -69,12 +118,14 @@ def task_from_goal(goal, load_model, base_settings=None):
     except (ValueError, TypeError, ArithmeticError) as exc:
         raise TaskError(Outcome.INVALID_SOLVER_OVERRIDE, str(exc)) from None
     model = load_model(robot, settings)
+    _check_lengths(goal, model)
     task = make_task(model, terrain=terrain_from_msg(goal.terrain),
                      initial_qpos=[float(v) for v in goal.initial_qpos],
                      initial_qvel=_floats_or_none(goal.initial_qvel),
                      goal_qpos=_floats_or_none(goal.goal_qpos),
                      goal_qvel=_floats_or_none(goal.goal_qvel),
                      t_min=float(goal.min_final_time), t_max=float(goal.max_final_time))
+    check_discretization(model, task, settings)
     return task, settings, model
 
 
