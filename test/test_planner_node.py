@@ -19,6 +19,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 
+from ciscvx_core.limits import MAX_ID_LENGTH
 from ciscvx_core.outcome import Outcome
 from ciscvx_ros import convert, qos
 
@@ -670,8 +671,8 @@ def test_log_text_escapes_control_characters_and_cuts():
 
 def test_outside_text_in_log_lines_is_cut_and_escaped(ros, client_factory, capfd):
     """A request id, robot name and override key with newlines, carriage returns, terminal
-    escapes and 100 kB each: every log line of their goals (action and topic; rejected and
-    solved) stays one short line."""
+    escapes and 100 kB each (the solved goal's id: the 256 characters allowed): every log line
+    of their goals (action and topic; rejected and solved) stays one short line."""
     planner = make_planner(ros)
     client = client_factory()
     evil = 'EVIL-ID\nINJECTED line\r\x1b[31m' + 'x' * 100_000
@@ -680,7 +681,10 @@ def test_outside_text_in_log_lines_is_cut_and_escaped(ros, client_factory, capfd
     bad_key = goal_msg(evil)
     bad_key.solver_overrides = [KeyValue(key='speed\nINJECTED key' + 'z' * 100_000, value='1')]
     capfd.readouterr()
-    for goal in (bad_robot, bad_key, goal_msg(evil, max_iterations=1)):
+    # the solved goal's id stays within the request-id limit (longer ids are rejected as
+    # INVALID_TASK, ciscvx_core.limits.MAX_ID_LENGTH) but carries the same escapes
+    solved = goal_msg(evil[:MAX_ID_LENGTH], max_iterations=1)
+    for goal in (bad_robot, bad_key, solved):
         client.wait_result(client.send(goal), 60.0)
     plans = subscribe(ros, 'plan_log', Plan, '/planner/plan', DEEP_PLAN)
     pub = ros.node('goal_publisher').create_publisher(GoalState, '/planner/goal', qos.GOAL)
