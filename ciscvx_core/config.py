@@ -265,6 +265,13 @@ _TABLE = (
         ('refine_max_iterations', int, 300, (1, 1000000), 'refinement: SCP iteration limit'),
         ('refine_eps_px', float, 0.0, (0.0, 1e6), 'refinement: tolerance on J_px (0: eps_px); '
          'its J_ep tolerance is eps_ep'),
+        ('refine_after_stable', int, 0, (0, 1000000), 'refinement: enter it before Algorithm '
+         '1 converges, once the contact modes read from the iterate have been the same for this '
+         'many consecutive iterations at delta <= refine_switch_delta with J_ep <= eps_ep; if '
+         'it then fails, Algorithm 1 goes on (0: only after Algorithm 1 converges, the literal '
+         'rule)'),
+        ('refine_switch_delta', float, 0.0, (0.0, 1e6), 'refinement: the largest delta at '
+         'which refine_after_stable counts an iteration (0: delta_min)'),
     ),
     # convex subproblem (Clarabel; canonical/clarabel_backend.py)
     _section(

@@ -6,6 +6,7 @@ planner, the benchmarks): ``Task`` + ``SolverSettings`` in, a :class:`SolveResul
 is a value: its ``status`` (an :class:`~ciscvx_core.outcome.Outcome`) says what happened, and the
 plan of the best iterate and its verification report are still returned.
 """
+import dataclasses
 import threading
 import time
 from dataclasses import dataclass
@@ -47,7 +48,9 @@ class SolveResult:
     them); its string value is ``summary.json``'s ``status``. ``valid`` is true only for
     ``converged``. ``plan``: the :class:`Plan` of the returned iterate (fine grid, contact
     modes, impacts, robot and terrain). ``history``: the ``IterationRecord`` of every
-    iteration (Algorithm 1's, then the refinement's).
+    iteration (Algorithm 1's, then the refinement's). ``profile``: the
+    :class:`~ciscvx_core.scp.IterationProfile` of ``history`` (iterations and seconds per phase,
+    Algorithm 1's updates, its early stops).
     """
 
     status: Outcome
@@ -69,6 +72,7 @@ class SolveResult:
     task: object
     settings: SolverSettings
     refinement: object = None   # Refinement, or None when it did not run
+    profile: object = None      # scp.IterationProfile
 
     @property
     def valid(self):
@@ -123,11 +127,9 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
     z0 = problem.initial_guess(reference=reference)
     problem.warmup(z0)                                 # jit compile or persistent-cache load
     compile_s = time.perf_counter() - t0               # kernels of the guess and linearization
-    res = scp.solve(problem, z0, settings.scp(), callback=callback, should_stop=should_stop)
-    refinement = None
-    if settings.refine_modes and res.status is Outcome.CONVERGED:
-        res, refinement, refine_compile_s = _refine(problem, res, callback, should_stop)
-        compile_s += refine_compile_s
+    res, refinement, stops, refine_compile_s = _algorithm1_and_refinement(
+        problem, z0, callback, should_stop)
+    compile_s += refine_compile_s
     sol = problem.layout.unpack(res.z)
     t0 = time.perf_counter()
     plan = plan_from_solution(problem, sol)
@@ -149,25 +151,116 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
         delta=res.delta, J_px=res.J_px, J_ep=res.J_ep, cost=res.cost, torque_cost=torque_cost,
         final_time_s=float(np.sum(sol['S'])), verification=verification, plan=plan,
         history=list(res.history), model=problem.model, task=task, settings=settings,
-        refinement=refinement)
+        refinement=refinement,
+        profile=scp.iteration_profile(res.history, settings.delta_min,
+                                      stops[-1]['end'] if stops else scp.profile.END_CRITERIA,
+                                      [{k: v for k, v in st.items() if k != 'end'}
+                                       for st in stops if st['reason']]))
+
+
+def modes_stable(problem, settings):
+    """The early stop of Algorithm 1 into the refinement (``scp.run``'s ``stop_when``), or
+    None when ``refine_after_stable`` is 0 (the literal rule: the refinement waits for line
+    2's criteria) or the refinement is off.
+
+    The hook reads the contact modes of each iterate (``modes.mode_fix``, the fix the
+    refinement would hold) and stops Algorithm 1 once that fix has been the same for
+    ``refine_after_stable`` consecutive iterations that were all solved at δ_j ≤
+    ``refine_switch_delta`` (0: δ_min) with their linearized constraints held (J_ep ≤ ε_ep).
+    """
+    n = int(settings.refine_after_stable)
+    if not settings.refine_modes or n <= 0:
+        return None
+    delta_max = settings.refine_switch_delta or settings.delta_min
+    seen = {'key': None, 'count': 0}
+
+    def hook(state):
+        rec = state.records[-1]
+        if rec.delta > delta_max * (1 + 1e-12) or not rec.J_ep <= settings.eps_ep:
+            seen.update(key=None, count=0)
+            return ''
+        fix = mode_fix(problem, problem.layout.unpack(state.z), settings.refine_min_load)
+        key = fix.branch.tobytes()
+        seen.update(count=seen['count'] + 1 if key == seen['key'] else 1, key=key)
+        if seen['count'] < n:
+            return ''
+        return (f'contact modes ({", ".join(fix.describe())}) unchanged for {n} iterations at '
+                f'delta <= {delta_max:g}')
+    return hook
+
+
+def _remaining(settings, spent_s):
+    """The time limit left after ``spent_s`` (0: none)."""
+    if settings.time_limit_s > 0:
+        return max(settings.time_limit_s - spent_s, 1e-3)
+    return 0.0
+
+
+def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None):
+    """Algorithm 1, then the mode-fixed refinement; returns ``(ScpResult, Refinement or None,
+    stops, compile seconds)``, the result chaining every run.
+
+    With ``refine_after_stable`` > 0 Algorithm 1 may stop early (:func:`modes_stable`); the
+    refinement then starts from that iterate. If it converges, that is the plan (the
+    refinement's criteria are its convergence test). If it fails (other than by a cancel or the
+    time limit), Algorithm 1 resumes where it stopped, without the early stop, and the
+    refinement runs again after it converges, as in the literal rule. ``stops``: one dict per
+    run of Algorithm 1, ``{'iteration', 'reason', 'refinement', 'end'}`` (``reason`` '' and
+    ``end`` 'criteria' when it ended by its own criteria)."""
+    s = problem.settings
+    hook = modes_stable(problem, s)
+    if hook is None:                       # the literal rule
+        res, state = scp.solve(problem, z0, s.scp(), callback, should_stop), None
+    else:
+        state = scp.run(problem, scp.init(problem, z0, s.scp()), callback, should_stop,
+                        stop_when=hook)
+        res = scp.result(state)
+    refinement, compile_s, stops = None, 0.0, []
+    if res.early_stop:
+        combined, refinement, c = _refine(problem, res, callback, should_stop)
+        compile_s += c
+        stops.append(dict(iteration=res.iterations, reason=res.early_stop,
+                          refinement=str(refinement.status), end='modes_stable'))
+        if refinement.used or refinement.status in (Outcome.CANCELED, Outcome.TIME_LIMIT):
+            status = Outcome.CONVERGED if refinement.used else refinement.status
+            return (dataclasses.replace(combined, status=status), refinement, stops,
+                    compile_s)
+        # the modes were not final: Algorithm 1 goes on from where it stopped
+        ps = s.scp().replace(time_limit_s=_remaining(s, combined.solve_time_s))
+        state = scp.run(problem, scp.resume(state, ps),
+                        scp.renumbered(callback, combined.iterations - res.iterations),
+                        should_stop)
+        more = scp.result(state)
+        res = dataclasses.replace(
+            scp.chain(combined, more, used=True),
+            status=more.status,
+            message=f'{combined.message}; Algorithm 1 resumed: {more.message}')
+        refinement = None
+    stops.append(dict(iteration=res.iterations, reason='', refinement='',
+                      end=scp.profile.END_CRITERIA))
+    if s.refine_modes and res.status is Outcome.CONVERGED:
+        res, refinement, c = _refine(problem, res, callback, should_stop)
+        compile_s += c
+    return res, refinement, stops, compile_s
 
 
 def _refine(problem, res, callback=None, should_stop=None):
-    """Mode-fixed refinement: from Algorithm 1's converged iterate, fix the contact modes it
-    found (``modes.mode_fix``) and run the prox-linear SCP at the fixed δ_min until J_px and
-    J_ep meet their tolerances. Returns ``(ScpResult, Refinement, compile seconds)``: the
-    combined result (iterations, history, times and phases of both runs) with the refined
-    iterate when it converged, else Algorithm 1's iterate and the refinement's reason."""
+    """Mode-fixed refinement: from Algorithm 1's iterate (converged, or stopped early by
+    :func:`modes_stable`), fix the contact modes it found (``modes.mode_fix``) and run the
+    prox-linear SCP at the fixed δ Algorithm 1 ended at (after an early stop: min(δ_j, δ_min))
+    until J_px and J_ep meet their tolerances. Returns ``(ScpResult, Refinement, compile
+    seconds)``: the combined result (iterations, history, times and phases of both runs) with
+    the refined iterate when it converged, else Algorithm 1's iterate and the refinement's
+    reason."""
     s = problem.settings
     fix = mode_fix(problem, problem.layout.unpack(res.z), s.refine_min_load)
     rp = build_problem(problem.task, s, problem.model, modes=fix)
     t0 = time.perf_counter()
     rp.warmup(res.z)
     compile_s = time.perf_counter() - t0
-    limit = 0.0
-    if s.time_limit_s > 0:
-        limit = max(s.time_limit_s - res.solve_time_s, 1e-3)
-    ps = s.scp().replace(delta0=res.delta, fixed_delta=True, time_limit_s=limit,
+    delta = min(res.delta, s.delta_min) if res.early_stop else res.delta
+    ps = s.scp().replace(delta0=delta, fixed_delta=True,
+                         time_limit_s=_remaining(s, res.solve_time_s),
                          max_iterations=int(s.refine_max_iterations),
                          eps_px=float(s.refine_eps_px or s.eps_px))
     r2 = scp.solve(rp, res.z, ps, callback=scp.renumbered(callback, res.iterations),

@@ -274,3 +274,94 @@ def test_theta_nonpenetration_row_is_minus_sd_and_data_at_the_first_node(refinem
     others = np.setdiff1d(np.arange(th.value.shape[1]), rows)
     np.testing.assert_allclose(th.value[0, others], raw[others], rtol=1e-10, atol=1e-12)
     assert any(np.any(j[1:, rows] != 0.0) for j in th.jac.values()), 'later nodes keep theirs'
+
+
+# -- early entry into the refinement (refine_after_stable) ------------------------------------
+def _record(delta, J_ep=0.0, iteration=1):
+    from ciscvx_core.scp import IterationRecord
+    return IterationRecord(iteration=iteration, delta=delta, J_px=1e-3, J_ep=J_ep, cost=0.0,
+                           subproblem_status='solved', phase_ms={}, elapsed_s=0.0,
+                           rule='shrink')
+
+
+def test_modes_stable_fires_after_n_unchanged_fixes_at_small_delta(refinement_problem):
+    """The hook counts consecutive iterations whose mode fix is the same, all at δ ≤
+    ``refine_switch_delta`` with J_ep ≤ ε_ep; a larger δ, a violated linearization or another
+    fix starts the count again; 0 (the literal rule) or no refinement: no hook."""
+    from types import SimpleNamespace
+
+    from ciscvx_core.pipeline import modes_stable
+    p = refinement_problem
+    base = p.settings.replace(refine_switch_delta=0.01)
+    assert modes_stable(p, base.replace(refine_after_stable=0)) is None
+    assert modes_stable(p, base.replace(refine_after_stable=3, refine_modes=False)) is None
+    hook = modes_stable(p, base.replace(refine_after_stable=3))
+    z = p.initial_guess()
+    sol = p.layout.unpack(z)
+    avg = np.tile([1.0, 0.0, 1e-4, 0.0, 0.9], (p.N - 1, 1))      # loaded, sticking
+    y = np.zeros((p.N, N_CC))
+    y[1:] = np.cumsum(avg * (sol['S'] / p.scales.t_nominal)[:, None], axis=0)
+    sol['Xm'][:, p.aug.cc], sol['Xp'][:, p.aug.cc] = y, y
+    other = p.layout.pack(sol)          # another contact reading on every interval
+    assert (mode_fix(p, p.layout.unpack(other)).describe()
+            != mode_fix(p, p.layout.unpack(z)).describe())
+
+    def ask(delta, J_ep=0.0, at=z):
+        return hook(SimpleNamespace(records=(_record(delta, J_ep),), z=at))
+    assert [ask(0.01), ask(0.01)] == ['', '']
+    assert ask(0.02) == ''                              # above the threshold: count again
+    assert [ask(0.005), ask(0.005)] == ['', '']
+    assert ask(0.005, J_ep=1.0) == ''                   # linearized rows violated
+    assert [ask(0.001), ask(0.001), ask(0.001, at=other)] == ['', '', '']
+    assert [ask(0.001, at=other), ask(0.001, at=other)][-1].startswith('contact modes (')
+    # δ_min is the threshold when refine_switch_delta is 0
+    hook = modes_stable(p, base.replace(refine_after_stable=1, refine_switch_delta=0.0))
+    assert hook(SimpleNamespace(records=(_record(2e-3),), z=z)) == ''
+    assert 'unchanged for 1 iterations at delta <= 0.001' in hook(
+        SimpleNamespace(records=(_record(1e-3),), z=z))
+
+
+@pytest.mark.parametrize('refined', [False, True])
+def test_an_early_stop_refines_from_there_and_resumes_algorithm_1_when_that_fails(
+        monkeypatch, refined):
+    """Algorithm 1 stopped early (here: a hook that fires at iteration 3). A refinement that
+    converges ends the solve (Algorithm 1 does not go on); one that fails hands back to
+    Algorithm 1, which goes on from iteration 4 with its homotopy history (to its own
+    criteria, here the iteration limit) and the history numbers every run in order."""
+    from ciscvx_core import pipeline, scp
+    from ciscvx_core.outcome import Outcome
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=6,
+                              refine_after_stable=1)
+    model, task = _monopod_task(settings)
+    monkeypatch.setattr(pipeline, 'modes_stable', lambda problem, s: (
+        lambda state: 'three' if state.iteration == 3 else ''))
+    real_solve, runs = scp.solve, []
+
+    def refine_solve(problem, z0, ps, callback=None, should_stop=None):
+        assert ps.fixed_delta
+        out = real_solve(problem, z0, ps.replace(max_iterations=1), callback, should_stop)
+        runs.append(out)
+        status = Outcome.CONVERGED if refined else Outcome.MAX_ITERATIONS
+        return scp.ScpResult(**{**out.__dict__, 'status': status, 'message': f'fake {status}'})
+    monkeypatch.setattr(pipeline.scp, 'solve', refine_solve)
+    seen = []
+    out = pipeline.solve(task, settings, model=model, callback=seen.append)
+    assert len(runs) == 1 and runs[0].history[0].delta <= settings.delta_min
+    stop = dict(iteration=3, reason='three',
+                refinement='converged' if refined else 'max_iterations')
+    assert out.profile.early_stops == (stop,)
+    assert [r.iteration for r in out.history] == [r.iteration for r in seen] == list(
+        range(1, out.iterations + 1))
+    rules = [r.rule for r in out.history]
+    if refined:      # the refinement's iterate, then the verification (of a fake plan)
+        assert out.iterations == 4 and rules[3] == 'fixed'
+        assert out.profile.algorithm1_end == 'modes_stable'
+        assert out.status in (Outcome.CONVERGED, Outcome.VERIFICATION_FAILED)
+        assert out.refinement.used
+    else:            # 3 of Algorithm 1, 1 refinement, Algorithm 1 on to its limit of 6
+        assert out.iterations == 7 and rules[3] == 'fixed' and 'fixed' not in rules[4:]
+        assert out.history[4].delta == out.history[2].delta_next
+        assert out.status is Outcome.MAX_ITERATIONS and out.refinement is None
+        assert out.profile.algorithm1_end == 'criteria'
+        assert 'Algorithm 1 resumed: reached max_iterations=6' in out.message
+        assert out.profile.iterations_by_phase['refine'] == 1

@@ -98,3 +98,32 @@ def test_reduced_monopod_reaches_the_goal_with_its_own_dynamics(reduced):
     assert task.t_min - 1e-9 <= result.final_time_s <= task.t_max + 1e-9
     # the stance foot never sinks more than the tolerance between nodes
     assert plan.sd.min() >= -settings.tol_penetration
+
+
+def test_reduced_monopod_summary_has_the_phase_profile_and_one_history_row_per_iteration(
+        reduced):
+    """``summary.json``'s ``profile`` splits the iterations into the δ descent, the δ_min tail
+    and the refinement (they add up to ``iterations``; the refinement's count is its own), and
+    ``history`` has one row per iteration with its phase, in that order."""
+    task, settings, model, result = reduced
+    summary = json.loads(json.dumps(summary_dict(result), allow_nan=False))
+    prof, rows = summary['profile'], summary['history']
+    by = {name: prof['phases'][name]['iterations'] for name in ('descent', 'tail', 'refine')}
+    assert sum(by.values()) == result.iterations == len(rows)
+    assert by['descent'] > 0 and by['refine'] == result.refinement.iterations
+    assert [r['iteration'] for r in rows] == list(range(1, result.iterations + 1))
+    order = {'descent': 0, 'tail': 1, 'refine': 2}
+    assert [order[r['phase']] for r in rows] == sorted(order[r['phase']] for r in rows)
+    assert all((r['phase'] == 'descent') == (r['delta'] > settings.delta_min) for r in rows
+               if r['phase'] != 'refine')
+    assert sum(prof['updates'].values()) == by['descent'] + by['tail']
+    assert prof['phases']['refine']['last'] == result.iterations
+    seconds = sum(p['seconds'] for p in prof['phases'].values())
+    steps = sum(result.phase_ms[k] for k in ('linearize', 'canonicalize', 'solve', 'other'))
+    assert seconds == pytest.approx(1e-3 * steps, rel=1e-9)
+    assert rows[0]['delta'] == settings.delta0 and rows[-1]['rule'] == 'fixed'
+    assert all(r['solve_ms'] > 0 for r in rows)
+    # the convergence figure marks where each later phase begins
+    from ciscvx_core.plots import convergence_figure
+    marks = [a.text for a in convergence_figure(rows).layout.annotations]
+    assert 'mode-fixed refinement' in marks

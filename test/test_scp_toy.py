@@ -5,6 +5,9 @@
 FB^delta <= 0 is linearized and l1-penalized; the bounds are hard. As delta -> 0 the feasible set
 tends to min(a, b) = 0; the better complementary point is (1, 0) (cost 0.25 vs 1 at (0, 0.5)).
 """
+import dataclasses
+import json
+
 import numpy as np
 import pytest
 
@@ -259,3 +262,116 @@ def test_violations_are_the_slack_the_rows_need_at_the_linearization_point():
     sub.update(np.zeros(2), data, Objective(np.zeros(2), np.zeros(2)), 1e6, 1e-9)
     res = sub.solve()
     assert res.ok and res.J_ep == pytest.approx(penalty, rel=1e-6)
+
+
+# -- the iteration profile and the early stop ----------------------------------------------------
+def test_profile_counts_each_phase_and_update_of_the_toy_run():
+    """Algorithm 1 on the toy, then a fixed-δ run from its iterate (the refinement's shape):
+    the profile splits the history at δ_min and at the fixed run, its counts and seconds add
+    up to the history's, and every history row names its phase. (A tight ε_px keeps the
+    toy at δ_min for a few iterations: a tail.)"""
+    settings = SETTINGS.replace(eps_px=1e-12)
+    res = scp.solve(Toy(), np.array([0.5, 0.5]), settings)
+    fixed = settings.replace(delta0=res.delta, fixed_delta=True, eps_px=1e-6)
+    out = scp.chain(res, scp.solve(Toy(), res.z, fixed), used=True)
+    prof = scp.iteration_profile(out.history, SETTINGS.delta_min)
+    by = prof.iterations_by_phase
+    assert list(by) == list(scp.PHASE_NAMES) == ['descent', 'tail', 'refine']
+    assert sum(by.values()) == out.iterations and all(n > 0 for n in by.values())
+    n_descent = sum(r.delta > SETTINGS.delta_min for r in res.history)
+    assert by['descent'] == n_descent and by['refine'] == out.iterations - res.iterations
+    p = prof.phases
+    assert (p['descent'].first, p['tail'].first, p['refine'].first) == (
+        1, n_descent + 1, res.iterations + 1)
+    assert p['refine'].last == out.iterations
+    ms = [sum(r.phase_ms.values()) for r in out.history]
+    assert sum(q.seconds for q in p.values()) == pytest.approx(1e-3 * sum(ms), rel=1e-12)
+    assert sum(prof.updates.values()) == res.iterations
+    assert prof.updates == {rule: sum(r.rule == rule for r in res.history)
+                            for rule in ('bisect', 'hold', 'shrink')}
+    assert prof.algorithm1_end == 'criteria' and prof.early_stops == ()
+    d = prof.as_dict()
+    assert set(d) == {'phases', 'updates', 'algorithm1_end', 'early_stops'}
+    assert d['phases']['tail'] == dict(iterations=by['tail'], seconds=p['tail'].seconds,
+                                       first=p['tail'].first, last=p['tail'].last)
+    rows = scp.history_rows(out.history, SETTINGS.delta_min)
+    assert [r['iteration'] for r in rows] == list(range(1, out.iterations + 1))
+    assert set(rows[0]) == {'iteration', 'phase', 'delta', 'rule', 'J_px', 'J_ep', 'cost',
+                            'violation', 'worst_row', 'linearize_ms', 'canonicalize_ms',
+                            'solve_ms', 'other_ms'}
+    assert [r['phase'] for r in rows] == (['descent'] * by['descent'] + ['tail'] * by['tail']
+                                          + ['refine'] * by['refine'])
+    assert rows[-1]['rule'] == 'fixed' and rows[0]['delta'] == SETTINGS.delta0
+    assert rows[3]['solve_ms'] == out.history[3].phase_ms['solve']
+
+
+def test_history_rows_write_nan_as_null_and_a_failed_record_keeps_its_phase():
+    res = scp.solve(Toy([lambda idx: Bounds(idx[:1], lo=2.0, hi=1.0, name='bad')]),
+                    np.array([0.5, 0.5]), SETTINGS)
+    ok = scp.solve(Toy(), np.array([0.5, 0.5]), SETTINGS.replace(max_iterations=3)).history
+    failed = dataclasses.replace(res.history[0], iteration=4, J_px=float('nan'),
+                                 delta=SETTINGS.delta_min)
+    assert failed.rule == ''
+    rows = scp.history_rows(ok + [failed], SETTINGS.delta_min)
+    assert rows[-1]['J_px'] is None and rows[-1]['phase'] == 'descent'    # not 'tail'
+    assert scp.history_rows([failed], SETTINGS.delta_min)[0]['phase'] == 'tail'
+    json.loads(json.dumps(rows, allow_nan=False))
+
+
+def test_stop_when_ends_algorithm_1_early_and_resume_goes_on_as_if_it_had_not_stopped():
+    """An extra termination criterion: the run ends CONVERGED with ``early_stop`` set at the
+    iterate it stopped at; resumed, Algorithm 1 makes the same updates as the run that never
+    stopped (its homotopy history is kept), numbered on, and ends by its own criteria."""
+    z0 = np.array([0.5, 0.5])
+    plain = scp.solve(Toy(), z0, SETTINGS)
+    k = 7
+    calls = []
+
+    def stop_when(state):
+        calls.append(state.iteration)
+        return 'seven is enough' if state.iteration == k else ''
+    prob = Toy()
+    state = scp.run(prob, scp.init(prob, z0, SETTINGS), stop_when=stop_when)
+    early = scp.result(state)
+    assert calls == list(range(1, k + 1))
+    assert early.status == Outcome.CONVERGED and early.early_stop == 'seven is enough'
+    assert early.iterations == k and early.best_iteration == k
+    assert 'stopped early after 7 iterations: seven is enough' in early.message
+    np.testing.assert_array_equal(early.z, state.z)
+    np.testing.assert_allclose(early.z, scp.solve(Toy(), z0, SETTINGS.replace(
+        max_iterations=k)).z, rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match='early stop'):
+        scp.resume(scp.init(prob, z0, SETTINGS))
+    more = scp.result(scp.run(prob, scp.resume(state)))
+    assert more.status == Outcome.CONVERGED and more.early_stop == ''
+    assert more.iterations == plain.iterations - k
+    assert [r.iteration for r in more.history] == list(range(k + 1, plain.iterations + 1))
+    for a, b in zip(more.history, plain.history[k:]):
+        assert (a.delta, a.rule) == (b.delta, b.rule)
+        assert a.J_px == pytest.approx(b.J_px, rel=1e-6, abs=1e-12)
+    np.testing.assert_allclose(more.z, plain.z, rtol=1e-8, atol=1e-10)
+    out = scp.chain(early, more, used=True)
+    assert [r.iteration for r in out.history] == list(range(1, plain.iterations + 1))
+
+
+def test_stop_when_is_not_asked_after_the_run_ended():
+    seen = []
+    res = scp.solve(Toy(), np.array([0.5, 0.5]), SETTINGS,
+                    stop_when=lambda state: seen.append(state.iteration) or '')
+    assert res.status == Outcome.CONVERGED and res.early_stop == ''
+    assert seen == list(range(1, res.iterations))      # not after the last, converged one
+
+
+def test_the_solve_table_prints_a_line_where_each_phase_begins():
+    from ciscvx_core.io.solve_command import PhaseTracker
+    settings = SETTINGS.replace(eps_px=1e-12)
+    res = scp.solve(Toy(), np.array([0.5, 0.5]), settings)
+    fixed = settings.replace(delta0=res.delta, fixed_delta=True, eps_px=1e-6)
+    out = scp.chain(res, scp.solve(Toy(), res.z, fixed), used=True)
+    tracker = PhaseTracker(SETTINGS.delta_min)
+    lines = {r.iteration: tracker.boundary(r) for r in out.history}
+    starts = {k: v for k, v in lines.items() if v}
+    prof = scp.iteration_profile(out.history, SETTINGS.delta_min).phases
+    assert list(starts) == [1, prof['tail'].first, prof['refine'].first]
+    assert starts[1].startswith('-- δ descent') and 'δ_min tail' in starts[prof['tail'].first]
+    assert starts[prof['refine'].first].endswith(f'from iteration {prof["refine"].first}')

@@ -78,8 +78,17 @@ def read_npz(path):
     return Plan(**fields).check()
 
 
+def history_rows(result):
+    """``summary.json``'s ``history`` of a ``pipeline.SolveResult``: one dict per SCP iteration
+    with its phase (``scp.profile.history_rows``)."""
+    from ..scp.profile import history_rows as rows
+    return rows(result.history, result.settings.delta_min)
+
+
 def summary_dict(result):
-    """The content of ``summary.json`` of a ``pipeline.SolveResult``."""
+    """The content of ``summary.json`` of a ``pipeline.SolveResult``; ``profile`` (iterations
+    and seconds per phase, Algorithm 1's updates) and ``history`` (one record per iteration)
+    come from ``scp.profile``."""
     return dict(status=str(result.status), message=result.message, valid=result.valid,
                 robot=result.model.name, iterations=result.iterations,
                 solve_time_s=result.solve_time_s, compile_time_s=result.compile_time_s,
@@ -91,7 +100,9 @@ def summary_dict(result):
                 verification=result.verification.as_dict(),
                 refinement=(None if result.refinement is None
                             else dataclasses.asdict(result.refinement)),
-                settings=result.settings.as_dict())
+                settings=result.settings.as_dict(),
+                profile=None if result.profile is None else result.profile.as_dict(),
+                history=history_rows(result))
 
 
 def write_outputs(result, out_dir, figures=True):
@@ -99,10 +110,11 @@ def write_outputs(result, out_dir, figures=True):
     ``pipeline.SolveResult``; returns the paths written."""
     os.makedirs(out_dir, exist_ok=True)
     paths = [os.path.join(out_dir, 'summary.json'), os.path.join(out_dir, 'solution.npz')]
+    summary = summary_dict(result)
     with open(paths[0], 'w') as f:
-        json.dump(summary_dict(result), f, indent=2)
+        json.dump(summary, f, indent=2)
     write_npz(result.plan, paths[1])
     if figures:
         from ..plots import write_figures
-        paths += write_figures(out_dir, result.plan, result.history)
+        paths += write_figures(out_dir, result.plan, summary['history'])
     return paths

@@ -15,6 +15,28 @@ def format_iteration(rec):
             f'{ph.get("other", 0):8.1f}  {rec.worst_row}')
 
 
+PHASE_TITLES = {'descent': 'δ descent (δ > δ_min)', 'tail': 'δ_min tail (δ at δ_min)',
+                'refine': 'mode-fixed refinement (fixed δ)'}
+
+
+class PhaseTracker:
+    """Reads the phase of each record as it arrives (``scp.profile.phases`` on the records so
+    far) and says when a new one begins."""
+
+    def __init__(self, delta_min):
+        self.delta_min = delta_min
+        self.records = []
+
+    def boundary(self, rec):
+        """The line to print before ``rec`` when it opens a phase, else None."""
+        from ..scp.profile import phases
+        self.records = self.records[-1:] + [rec]       # the rule needs one record back
+        labels = phases(self.records, self.delta_min)
+        if len(self.records) > 1 and labels[-1] == labels[0]:
+            return None
+        return f'-- {PHASE_TITLES.get(labels[-1], labels[-1])} from iteration {rec.iteration}'
+
+
 def add_arguments(p):
     p.add_argument('--task', required=True, help='task YAML file (see config/*.yaml)')
     p.add_argument('--out', required=True, help='output directory')
@@ -49,10 +71,15 @@ def run(args):
           f'{settings.substeps} substeps, horizon [{task.t_min}, {task.t_max}] s')
     if not args.quiet:
         print(ITERATION_HEADER)
+    tracker = PhaseTracker(settings.delta_min)
 
     def callback(rec):
-        if not args.quiet:
-            print(format_iteration(rec), flush=True)
+        if args.quiet:
+            return
+        line = tracker.boundary(rec)
+        if line:
+            print(line)
+        print(format_iteration(rec), flush=True)
 
     result = solve(task, settings, model=model, callback=callback)
     paths = write_outputs(result, args.out, figures=not args.no_figures)
@@ -66,6 +93,9 @@ def run(args):
         print(f'mode-fixed refinement: {ref.status} after {ref.iterations} iterations'
               f'{"" if ref.used else " (not used)"}; modes per contact (F flight, S stick, '
               f'L slide): {", ".join(ref.modes)}')
+    if result.profile is not None:
+        print('profile (SCP iterations and their seconds per phase):')
+        print('\n'.join(result.profile.lines()))
     print(f'verification: {v.report}')
     print('wrote: ' + ', '.join(paths))
     return 0 if result.valid else 1

@@ -137,6 +137,27 @@ def history_columns(history):
     return np.asarray(its, dtype=float), cols
 
 
+#: labels of the phases of ``summary.json``'s history (``scp.profile``), as drawn
+PHASE_LABELS = {'descent': 'δ descent', 'tail': 'δ<sub>min</sub> tail',
+                'refine': 'mode-fixed refinement'}
+
+
+def phase_starts(history):
+    """``[(iteration, phase)]`` where each phase of ``history`` begins (records or dicts with a
+    ``phase``, as ``summary.json``'s history has); ``[]`` when no entry names its phase."""
+    history = list(history or [])
+
+    def get(rec, key):
+        return rec.get(key) if isinstance(rec, Mapping) else getattr(rec, key, None)
+
+    labels = [get(r, 'phase') for r in history]
+    if not any(labels):
+        return []
+    its, _ = history_columns(history)
+    return [(float(its[k]), lab) for k, lab in enumerate(labels)
+            if lab and (k == 0 or lab != labels[k - 1])]
+
+
 def log_floor(columns):
     """A positive floor for log axes: 1e-2 x the smallest positive finite value (1e-12 if none)."""
     vals = np.concatenate([np.ravel(c) for c in columns]) if columns else np.zeros(0)

@@ -256,7 +256,9 @@ def friction_figure(plan):
 
 def convergence_figure(history):
     """Fig. 2c: delta, J_px, J_ep over the SCP iterations on a log axis (values <= 0 drawn at a
-    floor with an open triangle, the true value in the hover) and the cost on a linear axis."""
+    floor with an open triangle, the true value in the hover) and the cost on a linear axis;
+    when the records name their ``phase`` (``summary.json``'s history), a dashed line where
+    the δ_min tail and the refinement begin."""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
@@ -286,6 +288,13 @@ def convergence_figure(history):
             x=its, y=cols['cost'], mode='lines+markers', name=names['cost'],
             line=dict(color=colors['cost'], width=2), marker=dict(size=7),
             hovertemplate='iteration %{x:d}<br>cost = %{y:.6g}<extra></extra>'), row=2, col=1)
+    for k, (it, phase) in enumerate(D.phase_starts(history)):
+        if k == 0:
+            continue               # the first phase starts at the first iteration
+        fig.add_vline(x=it - 0.5, line=dict(color='rgba(60, 60, 60, 0.7)', width=1.5,
+                                            dash='dash'),
+                      annotation_text=D.PHASE_LABELS.get(phase, phase),
+                      annotation_position='top right', row='all', col=1)
     fig.update_yaxes(type='log', exponentformat='power', title_text='value (floor %.0e)'
                      % floor, row=1, col=1)
     fig.update_yaxes(title_text='cost [-]', row=2, col=1)

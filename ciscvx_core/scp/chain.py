@@ -28,7 +28,8 @@ def chain(first: ScpResult, second: ScpResult, used: bool,
 
     * ``iterations``, ``solve_time_s`` and every phase of ``phase_ms`` are summed (a phase that
       only one run has keeps its value); ``history`` is ``first``'s records, then ``second``'s
-      with ``iteration`` shifted by ``first.iterations``.
+      numbered on from ``first.iterations`` (record k of ``second``, 0-based, becomes
+      iteration n₁ + k + 1; for a run started afresh that is its own iteration shifted by n₁).
     * ``used``: ``second``'s iterate replaces ``first``'s. The iterate ``z``, ``delta``,
       ``J_px``, ``J_ep``, ``cost`` and ``best_iteration`` (shifted) are those of the run that
       is used.
@@ -44,8 +45,8 @@ def chain(first: ScpResult, second: ScpResult, used: bool,
         message = f'{first.message}; {label} {second.message}'
     phase = {k: first.phase_ms.get(k, 0.0) + second.phase_ms.get(k, 0.0)
              for k in set(first.phase_ms) | set(second.phase_ms)}
-    history = list(first.history) + [dataclasses.replace(r, iteration=r.iteration + n1)
-                                     for r in second.history]
+    history = list(first.history) + [dataclasses.replace(r, iteration=n1 + k + 1)
+                                     for k, r in enumerate(second.history)]
     base = second if used else first
     return dataclasses.replace(
         base, status=status, message=message, iterations=n1 + second.iterations,

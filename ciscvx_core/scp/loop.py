@@ -1,6 +1,8 @@
 """The SCP loop (paper Sec. V): prox-linear steps with exact penalty and delta-homotopy.
 
-``init`` -> ``step`` ... -> ``result``; ``solve`` runs the loop with a callback and a stop check.
+``init`` -> ``step`` ... -> ``result``; ``run`` steps a state to its end (with a callback, a
+cancel check and an optional early stop), ``solve`` is ``result(run(init(...)))``, and ``resume``
+goes on from a state that an early stop ended.
 Each step: linearize the problem at (z_j, delta_j) (the problem's job), write the data into the
 fixed-pattern subproblem, solve it with Clarabel, take the full step z_{j+1} = subproblem solution
 and update delta by Algorithm 1 (:mod:`.homotopy`). Plain Python, no jit.
@@ -66,7 +68,12 @@ class ScpState:
             the latest. A converged run returns its last iterate instead.
         status: None while running, else an :class:`~ciscvx_core.outcome.Outcome` (one of
             ``SCP_OUTCOMES``); message: readable reason.
-        t_start: perf_counter at init; phase_ms: totals per phase.
+        t_start: perf_counter at init (or at :func:`resume`); phase_ms: totals per phase
+            (since then).
+        early_stop: '' unless a ``stop_when`` hook of :func:`run` ended the run: then its
+            reason, and ``status`` is CONVERGED although line 2's criteria do not hold; the
+            caller owns the convergence test of that iterate (``pipeline.solve``: the mode-fixed
+            refinement's criteria, else :func:`resume`).
     """
 
     settings: ScpSettings
@@ -82,6 +89,7 @@ class ScpState:
     message: str = ''
     t_start: float = 0.0
     phase_ms: dict = field(default_factory=lambda: {p: 0.0 for p in PHASES})
+    early_stop: str = ''
 
     @property
     def done(self) -> bool:
@@ -262,24 +270,53 @@ def result(state: ScpState) -> ScpResult:
                      z=np.array(state.best_z), history=list(state.records), delta=state.delta,
                      J_px=rec.J_px if rec else nan, J_ep=rec.J_ep if rec else nan,
                      cost=rec.cost if rec else nan, solve_time_s=state.elapsed_s(),
-                     phase_ms=dict(state.phase_ms), best_iteration=state.best_iteration)
+                     phase_ms=dict(state.phase_ms), best_iteration=state.best_iteration,
+                     early_stop=state.early_stop)
 
 
-def solve(problem: ScpProblem, z0: np.ndarray, settings: ScpSettings = None,
-          callback: Callable[[IterationRecord], None] = None,
-          should_stop: Callable[[], bool] = None) -> ScpResult:
-    """Run Algorithm 1 to termination.
+def stop_early(state: ScpState, reason: str) -> ScpState:
+    """End a running state at its current iterate z_j with ``reason`` (an extra termination
+    criterion of Algorithm 1, see :func:`run`): status CONVERGED, ``early_stop = reason``, the
+    returned iterate is z_j."""
+    if state.done:
+        return state
+    j = state.iteration
+    rec = state.records[-1] if state.records else None
+    key = _best_key(rec.J_ep, rec.delta, j, state.settings.eps_ep) if rec else state.best_key
+    return _finish(state, Outcome.CONVERGED,
+                   f'Algorithm 1 stopped early after {j} iterations: {reason}', early_stop=reason,
+                   best_z=state.z, best_iteration=j, best_key=key)
+
+
+def resume(state: ScpState, settings: ScpSettings = None) -> ScpState:
+    """A state that :func:`stop_early` ended, running again from its iterate and its homotopy
+    history (Algorithm 1 goes on as if it had not stopped). The new state is a new window: its
+    records, phase totals and timer start afresh (``settings``, e.g. a smaller time limit,
+    replaces the old ones), and its iterations go on from j + 1."""
+    if not state.early_stop:
+        raise ValueError('only a state ended by an early stop can be resumed')
+    settings = (settings if settings is not None else state.settings).validate()
+    return dataclasses.replace(state, settings=settings, status=None, message='', records=(),
+                               early_stop='', t_start=time.perf_counter(),
+                               phase_ms={p: 0.0 for p in PHASES})
+
+
+def run(problem: ScpProblem, state: ScpState,
+        callback: Callable[[IterationRecord], None] = None,
+        should_stop: Callable[[], bool] = None,
+        stop_when: Callable[[ScpState], str] = None) -> ScpState:
+    """Step ``state`` until it is done.
 
     Args:
-        problem: the :class:`ScpProblem`; z0: (n,) physical initial guess; settings.
         callback: called with each new :class:`IterationRecord` (e.g. ROS feedback).
         should_stop: checked before each iteration; True ends the run as CANCELED.
+        stop_when: an extra termination criterion, checked after each iteration that leaves
+            the run going: a non-empty reason ends it by :func:`stop_early`. None: Algorithm 1
+            (or the fixed-δ run) ends by its own criteria only.
 
     Returns:
-        :class:`ScpResult` (statuses: converged, max_iterations, subproblem_failed, time_limit,
-        canceled, numerical_error).
+        the finished :class:`ScpState`.
     """
-    state = init(problem, z0, settings)
     while not state.done:
         if should_stop is not None and should_stop():
             state = cancel(state, f'canceled by request after {state.iteration} iterations')
@@ -294,4 +331,26 @@ def solve(problem: ScpProblem, z0: np.ndarray, settings: ScpSettings = None,
         state = step(problem, state)
         if callback is not None and len(state.records) > n_rec:
             callback(state.records[-1])
-    return result(state)
+        if stop_when is not None and not state.done and len(state.records) > n_rec:
+            reason = stop_when(state)
+            if reason:
+                state = stop_early(state, reason)
+    return state
+
+
+def solve(problem: ScpProblem, z0: np.ndarray, settings: ScpSettings = None,
+          callback: Callable[[IterationRecord], None] = None,
+          should_stop: Callable[[], bool] = None,
+          stop_when: Callable[[ScpState], str] = None) -> ScpResult:
+    """Run Algorithm 1 to termination: ``result(run(problem, init(problem, z0, settings),
+    ...))``.
+
+    Args:
+        problem: the :class:`ScpProblem`; z0: (n,) physical initial guess; settings.
+        callback, should_stop, stop_when: as in :func:`run`.
+
+    Returns:
+        :class:`ScpResult` (statuses: converged, max_iterations, subproblem_failed, time_limit,
+        canceled, numerical_error; ``early_stop`` says when ``stop_when`` ended it).
+    """
+    return result(run(problem, init(problem, z0, settings), callback, should_stop, stop_when))

@@ -64,6 +64,9 @@ class ScpResult:
         J_px, J_ep, cost: of the returned iterate (NaN for z0).
         solve_time_s: wall time since init; phase_ms: totals over iterations of phase_ms.
         best_iteration: the iteration index of ``z`` (0 = z0).
+        early_stop: '' when the run ended by its own criteria (or failed); else the reason an
+            extra termination criterion gave (``scp.run``'s ``stop_when``): then ``status`` is
+            CONVERGED, ``z`` is the last iterate, and line 2's criteria need not hold.
     """
 
     status: Outcome
@@ -78,6 +81,7 @@ class ScpResult:
     solve_time_s: float
     phase_ms: dict
     best_iteration: int = 0
+    early_stop: str = ''
 
     @property
     def converged(self) -> bool:
