@@ -16,7 +16,7 @@ SOURCES := $(shell find ciscvx_core ciscvx_ros config -type f \( -name '*.py' -o
              -o -name '*.yaml' \) 2>/dev/null) setup.py setup.cfg package.xml resource/ciscvx_ros
 IFACES := $(shell find msg_defs -type f 2>/dev/null)
 
-.PHONY: setup test lint demo clean bench
+.PHONY: setup test lint demo clean bench bench-solve
 
 setup: $(VENV)/.stamp-install
 
@@ -68,6 +68,13 @@ bench: setup
 	  $(PY) -m benchmarks.bench_iteration --robot $$r $(BENCH_ARGS) --json out/bench/$$r.json \
 	    | tee out/bench/$$r.txt; \
 	done
+
+# The solve benchmark (not CI; ~10 min with the biped): each task solved with the literal
+# Algorithm 1 and with the new defaults, plus the cold/warm preload; see ciscvx_core/io/bench_solve.py.
+BENCH_SOLVE_TASKS ?= config/monopod_reduced.yaml,config/monopod_flat.yaml,config/biped_sinusoid.yaml
+bench-solve: setup
+	@mkdir -p out
+	$(PY) -m ciscvx_core bench-solve --tasks $(BENCH_SOLVE_TASKS) --json out/bench_solve.json
 
 lint: setup
 	$(PY) -m flake8 ciscvx_core ciscvx_ros test setup.py

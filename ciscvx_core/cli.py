@@ -14,6 +14,9 @@ import importlib
 import sys
 
 COMMANDS = {
+    'bench-solve': ('ciscvx_core.io.bench_solve',
+                    'solve task files with the literal and the default settings and write the '
+                    'iterations, times, torque and verification of each as JSON'),
     'check-dynamics': ('ciscvx_core.dynamics.check',
                        'compare the JAX dynamics with MuJoCo (exit code 0 = pass)'),
     'solve': ('ciscvx_core.io.solve_command',

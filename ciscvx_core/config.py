@@ -246,6 +246,9 @@ _TABLE = (
         ('clamp_delta', bool, True, None, 'true: the shrink gives max(alpha delta, delta_min), '
          "so delta never goes below delta_min and the loop ends by line 2's J criteria; "
          'false: the exact rule of Algorithm 1'),
+        ('homotopy_settle_px', float, 1e-2, (0.0, 1e6), 'J_px below this compares equal in '
+         "Algorithm 1's bisect and hold tests, as below homotopy_floor_px: a step that small "
+         'is the iterate following a smaller delta, not a stall (0: off, the literal rule)'),
     ),
     # mode-fixed refinement after Algorithm 1 (transcription/modes.py)
     _section(
@@ -265,13 +268,13 @@ _TABLE = (
         ('refine_max_iterations', int, 300, (1, 1000000), 'refinement: SCP iteration limit'),
         ('refine_eps_px', float, 0.0, (0.0, 1e6), 'refinement: tolerance on J_px (0: eps_px); '
          'its J_ep tolerance is eps_ep'),
-        ('refine_after_stable', int, 0, (0, 1000000), 'refinement: enter it before Algorithm '
-         '1 converges, once the contact modes read from the iterate have been the same for this '
-         'many consecutive iterations at delta <= refine_switch_delta with J_ep <= eps_ep; if '
-         'it then fails, Algorithm 1 goes on (0: only after Algorithm 1 converges, the literal '
-         'rule)'),
-        ('refine_switch_delta', float, 0.0, (0.0, 1e6), 'refinement: the largest delta at '
-         'which refine_after_stable counts an iteration (0: delta_min)'),
+        ('refine_after_stable', int, 20, (0, 1000000), 'refinement: enter it before Algorithm '
+         '1 converges, at the first iterate whose contact modes (read as the refinement holds '
+         'them) are those of the last this-many iterates, with delta <= refine_switch_ratio '
+         'delta_min and J_ep <= eps_ep; if the refinement then fails, Algorithm 1 goes on '
+         '(0: only after Algorithm 1 converges, the literal rule)'),
+        ('refine_switch_ratio', float, 5.0, (1.0, 1e6), 'refinement: the largest delta / '
+         'delta_min at which refine_after_stable may enter it'),
     ),
     # convex subproblem (Clarabel; canonical/clarabel_backend.py)
     _section(

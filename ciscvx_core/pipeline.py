@@ -163,29 +163,28 @@ def modes_stable(problem, settings):
     None when ``refine_after_stable`` is 0 (the literal rule: the refinement waits for line
     2's criteria) or the refinement is off.
 
-    The hook reads the contact modes of each iterate (``modes.mode_fix``, the fix the
-    refinement would hold) and stops Algorithm 1 once that fix has been the same for
-    ``refine_after_stable`` consecutive iterations that were all solved at δ_j ≤
-    ``refine_switch_delta`` (0: δ_min) with their linearized constraints held (J_ep ≤ ε_ep).
+    The hook reads the contact modes of each iterate (``modes.mode_fix``: per contact and
+    interval flight, stick or slide, as the refinement would hold them) and stops Algorithm 1 at
+    the first iterate z_{j+1} whose modes have been the same for the last
+    ``refine_after_stable`` iterates, solved at δ_j ≤ ``refine_switch_ratio`` · δ_min with its
+    linearized constraints held (J_ep ≤ ε_ep).
     """
     n = int(settings.refine_after_stable)
     if not settings.refine_modes or n <= 0:
         return None
-    delta_max = settings.refine_switch_delta or settings.delta_min
+    delta_max = settings.refine_switch_ratio * settings.delta_min
     seen = {'key': None, 'count': 0}
 
     def hook(state):
-        rec = state.records[-1]
-        if rec.delta > delta_max * (1 + 1e-12) or not rec.J_ep <= settings.eps_ep:
-            seen.update(key=None, count=0)
-            return ''
         fix = mode_fix(problem, problem.layout.unpack(state.z), settings.refine_min_load)
-        key = fix.branch.tobytes()
+        key = (fix.contact.tobytes(), fix.slide.tobytes())
         seen.update(count=seen['count'] + 1 if key == seen['key'] else 1, key=key)
-        if seen['count'] < n:
+        rec = state.records[-1]
+        if (seen['count'] < n or rec.delta > delta_max * (1 + 1e-12)
+                or not rec.J_ep <= settings.eps_ep):
             return ''
-        return (f'contact modes ({", ".join(fix.describe())}) unchanged for {n} iterations at '
-                f'delta <= {delta_max:g}')
+        return (f'contact modes ({", ".join(fix.describe())}) unchanged for {seen["count"]} '
+                f'iterations, delta={rec.delta:.3g} <= {delta_max:g}')
     return hook
 
 

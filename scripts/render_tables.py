@@ -132,6 +132,53 @@ def answered_of_sent(d):
     return f"{c['answered']} / {c['sent']}"
 
 
+BENCH_RUNS = ('literal', 'default', 'warm')
+
+
+def bench_solve_rows(d):
+    """One row per task and run of ``bench_solve.json`` (a run that is null is left out): the
+    run's fields, its task's ratios and its torque against the literal run."""
+    rows = []
+    for t in d['tasks']:
+        stem = os.path.splitext(os.path.basename(t['task']))[0]
+        literal = t['runs'].get('literal')
+        for name in BENCH_RUNS:
+            run = t['runs'].get(name)
+            if run is None:
+                continue
+            row = dict(run, run=name, ratio_iterations=t['ratio_iterations'],
+                       ratio_time=t['ratio_time'])
+            row['torque_change'] = (run['torque_cost'] / literal['torque_cost'] - 1.0
+                                    if literal else None)
+            rows.append((f'`{stem}`', row))
+    return rows
+
+
+def preload_rows(d):
+    return [(f'`{robot}`', p) for robot, p in sorted(d['preload'].items())]
+
+
+def phase_split(d):
+    by = d['iterations_by_phase']
+    return f"{by['descent']} + {by['tail']} + {by['refine']}"
+
+
+def ratio_on_default(key):
+    """The task's ratio on its ``default`` row, '–' on the others."""
+    def value(d):
+        return d[key] if d['run'] == 'default' else None
+    value.__name__ = key
+    return value
+
+
+def signed_percent(v):
+    return '–' if v is None else f'{100.0 * v:+.1f} %'
+
+
+def optional(fmt):
+    return lambda v: '–' if v is None else fmt(v)
+
+
 # ------------------------------------------------------------------------------------------------
 # specs
 # ------------------------------------------------------------------------------------------------
@@ -152,6 +199,7 @@ class Table:
     note: str = ''         # a sentence after the table (no figures in it)
     missing: str = ''      # a sentence shown while a file is not committed
     placeholder_keys: bool = False   # key names are guesses: refused once the files exist
+    expand: object = None  # data -> [(label, row dict)]: several rows from one file
 
 
 SOLVE_CMD = ('python -m ciscvx_core solve --task config/TASK.yaml --out DIR --no-figures '
@@ -257,6 +305,37 @@ TABLES = {
             Column('planner RSS max [MiB]', 'rss_mib.max', fixed(0)),
             Column('RSS growth per action goal [KiB]', 'rss_growth_kib_per_goal', fixed(1)),
         )),
+    # docs/solver.md and README.md: the solve benchmark, literal Algorithm 1 against the defaults
+    'bench_solve': Table(
+        rows=(('', 'bench_solve.json'),), label='task', expand=bench_solve_rows,
+        command=('python -m ciscvx_core bench-solve --tasks '
+                 'config/monopod_reduced.yaml,config/monopod_flat.yaml --json '
+                 'benchmarks/results/bench_solve.json'),
+        columns=(
+            Column('run', 'run', code),
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('descent + tail + refine', phase_split),
+            Column('solve [s]', 'solve_time_s', fixed(1)),
+            Column('torque cost [N²m²s]', 'torque_cost', fixed(1)),
+            Column('torque vs literal', 'torque_change', signed_percent),
+            Column('iterations / literal', ratio_on_default('ratio_iterations'),
+                   optional(fixed(2))),
+            Column('time / literal', ratio_on_default('ratio_time'), optional(fixed(2))),
+            Column('verified', 'verification.passed', yes_no),
+        ),
+        note=('`literal`: the defaults before the speed rules (Algorithm 1 to its own '
+              'criteria, then the refinement); `default`: the defaults of '
+              '`ciscvx_core/config.py`. The warm-started run is not measured yet.')),
+    'bench_preload': Table(
+        rows=(('', 'bench_solve.json'),), label='robot', expand=preload_rows,
+        command=('python -m ciscvx_core bench-solve --tasks '
+                 'config/monopod_reduced.yaml,config/monopod_flat.yaml --json '
+                 'benchmarks/results/bench_solve.json'),
+        columns=(
+            Column('preload, cold JAX cache [s]', 'cold_s', fixed(1)),
+            Column('preload, warm JAX cache [s]', 'warm_s', fixed(1)),
+        )),
     # benchmarks/README.md: our SCP iteration against the CVXPY baseline (keys of bench.py's
     # --json output, as documented in benchmarks/README.md)
     'bench': Table(
@@ -322,6 +401,12 @@ def render(name, spec, root):
     for (label, rel), full in zip(spec.rows, paths):
         with open(full) as f:
             data.append((label, rel, json.load(f)))
+    if spec.expand is not None:
+        try:
+            data = [(label, rel, row) for _, rel, d in data for label, row in spec.expand(d)]
+        except (KeyError, IndexError, TypeError) as exc:
+            raise SpecError(f'table {name!r}: {spec.expand.__name__} failed on its file '
+                            f'({exc!r})') from None
     cells = [[c.fmt(lookup(d, c.key, f'table {name!r}, {os.path.join(RESULTS, rel)}, '
                                      f'column {c.header!r}')) for c in spec.columns]
              for _, rel, d in data]

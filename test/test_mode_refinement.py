@@ -173,11 +173,12 @@ def test_stance_rows_on_a_finer_integration_hold_between_the_substep_points(refi
 
 
 def test_a_verification_failure_keeps_the_refinement_note(monkeypatch):
-    """Algorithm 1 converged, the refinement did not, the plan fails verification: the message
-    says both (the verification report replaced the note before)."""
+    """Algorithm 1 converged (the literal rule: to its own criteria), the refinement did not,
+    the plan fails verification: the message says both (the verification report replaced the
+    note before)."""
     from ciscvx_core import pipeline, scp
     from ciscvx_core.outcome import Outcome
-    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12)
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, refine_after_stable=0)
     model, task = _monopod_task(settings)
     stages = []
 
@@ -284,15 +285,17 @@ def _record(delta, J_ep=0.0, iteration=1):
                            rule='shrink')
 
 
-def test_modes_stable_fires_after_n_unchanged_fixes_at_small_delta(refinement_problem):
-    """The hook counts consecutive iterations whose mode fix is the same, all at δ ≤
-    ``refine_switch_delta`` with J_ep ≤ ε_ep; a larger δ, a violated linearization or another
-    fix starts the count again; 0 (the literal rule) or no refinement: no hook."""
+def test_modes_stable_fires_once_the_modes_stood_for_n_iterates_at_a_small_delta(
+        refinement_problem):
+    """The hook counts the iterates in a row whose contact modes are the same, and fires at the
+    first of them (from the n-th on) solved at δ ≤ ``refine_switch_ratio`` δ_min with J_ep ≤
+    ε_ep; another reading starts the count again; 0 (the literal rule) or no refinement: no
+    hook."""
     from types import SimpleNamespace
 
     from ciscvx_core.pipeline import modes_stable
     p = refinement_problem
-    base = p.settings.replace(refine_switch_delta=0.01)
+    base = p.settings.replace(refine_switch_ratio=10.0)        # δ ≤ 0.01
     assert modes_stable(p, base.replace(refine_after_stable=0)) is None
     assert modes_stable(p, base.replace(refine_after_stable=3, refine_modes=False)) is None
     hook = modes_stable(p, base.replace(refine_after_stable=3))
@@ -308,17 +311,16 @@ def test_modes_stable_fires_after_n_unchanged_fixes_at_small_delta(refinement_pr
 
     def ask(delta, J_ep=0.0, at=z):
         return hook(SimpleNamespace(records=(_record(delta, J_ep),), z=at))
-    assert [ask(0.01), ask(0.01)] == ['', '']
-    assert ask(0.02) == ''                              # above the threshold: count again
-    assert [ask(0.005), ask(0.005)] == ['', '']
-    assert ask(0.005, J_ep=1.0) == ''                   # linearized rows violated
-    assert [ask(0.001), ask(0.001), ask(0.001, at=other)] == ['', '', '']
-    assert [ask(0.001, at=other), ask(0.001, at=other)][-1].startswith('contact modes (')
-    # δ_min is the threshold when refine_switch_delta is 0
-    hook = modes_stable(p, base.replace(refine_after_stable=1, refine_switch_delta=0.0))
+    assert [ask(0.02), ask(0.001)] == ['', '']                  # 2 of 3
+    assert ask(0.02) == ''                                      # 3, but δ above 0.01
+    assert ask(0.005, J_ep=1.0) == ''                           # 4, linearized rows violated
+    assert 'unchanged for 5 iterations, delta=0.005 <= 0.01' in ask(0.005)
+    assert [ask(0.001, at=other), ask(0.001, at=other)] == ['', '']   # a new count
+    assert ask(0.001, at=other).startswith('contact modes (S')
+    # refine_switch_ratio 1: only at δ_min
+    hook = modes_stable(p, base.replace(refine_after_stable=1, refine_switch_ratio=1.0))
     assert hook(SimpleNamespace(records=(_record(2e-3),), z=z)) == ''
-    assert 'unchanged for 1 iterations at delta <= 0.001' in hook(
-        SimpleNamespace(records=(_record(1e-3),), z=z))
+    assert 'delta=0.001 <= 0.001' in hook(SimpleNamespace(records=(_record(1e-3),), z=z))
 
 
 @pytest.mark.parametrize('refined', [False, True])

@@ -1,8 +1,9 @@
 """A reduced monopod solve (8 nodes) from the naive initialization, with the default method.
 
 The task is the shipped ``config/monopod_reduced.yaml`` (0.2 m forward in 0.4–1.0 s). The
-assertions are the physics of the plan, not the numbers of one run: Algorithm 1 terminates by
-its own criteria, every continuous-time check of the verification holds between nodes, the
+assertions are the physics of the plan, not the numbers of one run: Algorithm 1 ends (by its own
+criteria, or early once its contact modes stand still) and the refinement converges, every
+continuous-time check of the verification holds between nodes, the
 contact sequence found by the solver has flight, sustained contact and an impact, and the plan
 replayed by our own dynamics ends at the goal.
 """
@@ -38,14 +39,16 @@ def test_reduced_monopod_converges_and_verifies(reduced):
     assert ver.max_shooting_defect <= settings.tol_defect
     assert ver.max_joint_drift <= settings.tol_joint_drift
     assert ver.goal_distance <= settings.tol_goal
-    last = result.history[-1]
+    last = result.history[-1]           # the refinement's, at δ_min, by its criteria
     assert last.delta <= settings.delta_min * (1 + 1e-9)
     assert last.J_px <= settings.eps_px and last.J_ep <= settings.eps_ep
 
 
 def test_reduced_monopod_refinement_holds_the_modes_of_algorithm_1(reduced):
-    """Algorithm 1 converged first (its δ went down to δ_min), then the mode-fixed refinement
-    converged at that δ and its iterate is the plan; the modes it held are those of the plan,
+    """Algorithm 1 ran first: with the default ``refine_after_stable`` it stopped once its
+    contact modes had stood for that many iterates at δ ≤ ``refine_switch_ratio`` δ_min (the
+    literal rule: δ down to δ_min and line 2's criteria). Then the mode-fixed refinement
+    converged at δ_min and its iterate is the plan; the modes it held are those of the plan,
     and a loaded foot neither creeps nor lifts beyond the refinement's bounds between nodes."""
     task, settings, model, result = reduced
     ref = result.refinement
@@ -53,8 +56,16 @@ def test_reduced_monopod_refinement_holds_the_modes_of_algorithm_1(reduced):
     n1 = result.iterations - ref.iterations
     assert n1 > 0 and ref.iterations > 0
     alg1 = result.history[:n1]
-    assert alg1[0].delta == settings.delta0 and alg1[-1].delta_next <= settings.delta_min
-    assert all(r.rule == 'fixed' and r.delta == alg1[-1].delta_next
+    assert alg1[0].delta == settings.delta0
+    if settings.refine_after_stable:
+        assert result.profile.algorithm1_end == 'modes_stable'
+        stop, = result.profile.early_stops
+        assert stop['iteration'] == n1 and stop['refinement'] == 'converged'
+        assert alg1[-1].delta <= settings.refine_switch_ratio * settings.delta_min
+        assert alg1[-1].J_ep <= settings.eps_ep
+    else:
+        assert alg1[-1].delta_next <= settings.delta_min
+    assert all(r.rule == 'fixed' and r.delta == min(alg1[-1].delta_next, settings.delta_min)
                for r in result.history[n1:])
     summary = summary_dict(result)['refinement']
     assert summary == dict(status='converged', message=ref.message, iterations=ref.iterations,

@@ -375,3 +375,23 @@ def test_the_solve_table_prints_a_line_where_each_phase_begins():
     assert list(starts) == [1, prof['tail'].first, prof['refine'].first]
     assert starts[1].startswith('-- δ descent') and 'δ_min tail' in starts[prof['tail'].first]
     assert starts[prof['refine'].first].endswith(f'from iteration {prof["refine"].first}')
+
+
+def test_homotopy_settle_px_reads_small_steps_as_settled_and_0_is_the_literal_rule():
+    """On the toy, as on the monopod, most of the literal rule's updates are bisections: each
+    shrink from a settled iterate makes a step larger than the settled ones N_stall back.
+    ``homotopy_settle_px`` compares J_px below it as equal (as ``homotopy_floor_px`` does): the
+    same point, reached in a fraction of the iterations; 0 changes nothing."""
+    z0 = np.array([0.5, 0.5])
+    literal = scp.solve(Toy(), z0, SETTINGS.replace(homotopy_settle_px=0.0))
+    assert [r.rule for r in literal.history] == [r.rule for r in scp.solve(
+        Toy(), z0, SETTINGS.replace(homotopy_settle_px=0.0, homotopy_floor_px=1e-8)).history]
+    settle = scp.solve(Toy(), z0, SETTINGS.replace(homotopy_settle_px=1e-3))
+    floor = scp.solve(Toy(), z0, SETTINGS.replace(homotopy_settle_px=0.0,
+                                                  homotopy_floor_px=1e-3))
+    assert [r.rule for r in settle.history] == [r.rule for r in floor.history]
+    counts = [scp.iteration_profile(r.history, SETTINGS.delta_min).updates
+              for r in (literal, settle)]
+    assert counts[0]['bisect'] > counts[0]['shrink'] / 2 and counts[1]['bisect'] == 0
+    assert settle.converged and settle.iterations < literal.iterations / 3
+    np.testing.assert_allclose(settle.z, literal.z, atol=1e-4)

@@ -223,7 +223,8 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
         done = res.J_px <= s.eps_px and res.J_ep <= s.eps_ep
     else:
         homotopy, up = state.homotopy.advance(
-            res.J_px, res.J_ep, s.n_stall, s.alpha, s.homotopy_floor_px, s.homotopy_floor_ep,
+            res.J_px, res.J_ep, s.n_stall, s.alpha,
+            max(s.homotopy_floor_px, s.homotopy_settle_px), s.homotopy_floor_ep,
             s.delta_min if s.clamp_delta else None)
         done = homotopy.done(s.eps_px, s.eps_ep, s.delta_min)
     rec = IterationRecord(j + 1, delta_j, res.J_px, res.J_ep, res.cost, status_str, ms, elapsed,
