@@ -282,7 +282,9 @@ def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):
     spent = {}
     for kind in terrain_kinds:
         t0 = time.perf_counter()
-        terrain = Terrain(kind, 0.05 if kind == 'sinusoid' else 0.0, 1.0)
+        # the amplitude is a traced argument of the kernels: a small one keeps the default
+        # pose above the ground (within the 1 mm a start may sink) and compiles the same kernels
+        terrain = Terrain(kind, 5e-4 if kind == 'sinusoid' else 0.0, 1.0)
         task = make_task(model, terrain=terrain, initial_qpos=model.default_qpos,
                          goal_qpos=model.default_qpos, t_min=1.0, t_max=2.0)
         problem = build_problem(task, settings, model)

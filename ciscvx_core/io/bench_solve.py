@@ -111,6 +111,10 @@ def run(args):
         return 2
     overrides = parse_overrides(args.set)
     tasks, robots = [], []
+    notes = [WARM_NOTE] + ([] if args.no_preload else [PRELOAD_NOTE])
+    if overrides:
+        notes.append(f'default run with --set {overrides}')
+    doc = dict(tasks=tasks, preload={}, literal_settings=dict(LITERAL), notes=notes)
     for path in [t.strip() for t in args.tasks.split(',') if t.strip()]:
         task, settings, model = load_task_file(path, robot_model)
         if model.name not in robots:
@@ -129,19 +133,27 @@ def run(args):
         tasks.append(dict(task=path, runs=runs, ratio_iterations=r_it, ratio_time=r_t))
         if r_it is not None:
             print(f'  default / literal: iterations {r_it:.3f}, time {r_t:.3f}', flush=True)
-    preload = {}
+        _write(args.json, doc)                  # after each task: a later failure keeps it
     if not args.no_preload:
         for robot in robots:
-            preload[robot] = preload_seconds(robot)
-            print(f'bench-solve: preload {robot}: cold {preload[robot]["cold_s"]:.1f} s, '
-                  f'warm {preload[robot]["warm_s"]:.1f} s', flush=True)
-    notes = [WARM_NOTE] + ([PRELOAD_NOTE] if preload else ['preload not measured'])
-    if overrides:
-        notes.append(f'default run with --set {overrides}')
-    doc = dict(tasks=tasks, preload=preload, literal_settings=dict(LITERAL), notes=notes)
-    folder = os.path.dirname(os.path.abspath(args.json))
-    os.makedirs(folder, exist_ok=True)
-    with open(args.json, 'w') as f:
-        json.dump(doc, f, indent=2)
+            try:
+                doc['preload'][robot] = preload_seconds(robot)
+            except (subprocess.CalledProcessError, ValueError) as exc:
+                err = getattr(exc, 'stderr', '') or str(exc)
+                print(f'bench-solve: preload {robot} failed: {err.strip()[-400:]}',
+                      file=sys.stderr)
+                doc['notes'].append(f'preload of {robot} failed')
+                continue
+            p = doc['preload'][robot]
+            print(f'bench-solve: preload {robot}: cold {p["cold_s"]:.1f} s, '
+                  f'warm {p["warm_s"]:.1f} s', flush=True)
+        _write(args.json, doc)
     print(f'bench-solve: wrote {args.json}')
     return 0
+
+
+def _write(path, doc):
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    with open(path, 'w') as f:
+        json.dump(doc, f, indent=2)
