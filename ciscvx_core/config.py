@@ -275,6 +275,9 @@ _TABLE = (
          '(0: only after Algorithm 1 converges, the literal rule)'),
         ('refine_switch_ratio', float, 5.0, (1.0, 1e6), 'refinement: the largest delta / '
          'delta_min at which refine_after_stable may enter it'),
+        ('refine_early_cost_rise', float, 1.0, (0.0, 1e6), 'refinement entered early '
+         '(refine_after_stable): give it up, and let Algorithm 1 go on, at the first iterate '
+         "whose cost exceeds Algorithm 1's at the stop by this fraction of it (0: never)"),
     ),
     # convex subproblem (Clarabel; canonical/clarabel_backend.py)
     _section(

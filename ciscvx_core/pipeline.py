@@ -103,13 +103,15 @@ class Refinement:
 
     ``status``/``message``/``iterations`` of its SCP run (fixed δ); ``modes``: per contact, one
     letter per interval (F flight, S stick, L slide); ``used``: its iterate replaced Algorithm
-    1's (only when it converged)."""
+    1's (only when it converged); ``abandoned``: a refinement entered early was given up
+    (``refine_early_cost_rise``; its message says why)."""
 
     status: Outcome
     message: str
     iterations: int
     modes: tuple
     used: bool
+    abandoned: bool = False
 
 
 def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
@@ -188,6 +190,24 @@ def modes_stable(problem, settings):
     return hook
 
 
+def _cost_guard(settings, cost):
+    """``stop_when`` of a refinement entered early: a reason once an iterate's cost exceeds
+    ``cost`` (Algorithm 1's at the stop) by ``refine_early_cost_rise`` · |cost|; None when the
+    setting is 0."""
+    rise = settings.refine_early_cost_rise
+    if rise <= 0 or not np.isfinite(cost):
+        return None
+    limit = cost + rise * abs(cost)
+
+    def guard(state):
+        c = state.records[-1].cost
+        if c > limit:
+            return (f'its cost {c:.4g} exceeds {limit:.4g} ({1 + rise:g} x Algorithm 1\'s '
+                    f'{cost:.4g} at the stop)')
+        return ''
+    return guard
+
+
 def _remaining(settings, spent_s):
     """The time limit left after ``spent_s`` (0: none)."""
     if settings.time_limit_s > 0:
@@ -216,10 +236,12 @@ def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None):
         res = scp.result(state)
     refinement, compile_s, stops = None, 0.0, []
     if res.early_stop:
-        combined, refinement, c = _refine(problem, res, callback, should_stop)
+        combined, refinement, c = _refine(problem, res, callback, should_stop,
+                                          stop_when=_cost_guard(s, res.cost))
         compile_s += c
         stops.append(dict(iteration=res.iterations, reason=res.early_stop,
-                          refinement=str(refinement.status), end='modes_stable'))
+                          refinement=refinement.message if refinement.abandoned
+                          else str(refinement.status), end='modes_stable'))
         if refinement.used or refinement.status in (Outcome.CANCELED, Outcome.TIME_LIMIT):
             status = Outcome.CONVERGED if refinement.used else refinement.status
             return (dataclasses.replace(combined, status=status), refinement, stops,
@@ -243,7 +265,7 @@ def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None):
     return res, refinement, stops, compile_s
 
 
-def _refine(problem, res, callback=None, should_stop=None):
+def _refine(problem, res, callback=None, should_stop=None, stop_when=None):
     """Mode-fixed refinement: from Algorithm 1's iterate (converged, or stopped early by
     :func:`modes_stable`), fix the contact modes it found (``modes.mode_fix``) and run the
     prox-linear SCP at the fixed δ Algorithm 1 ended at (after an early stop: min(δ_j, δ_min))
@@ -262,13 +284,17 @@ def _refine(problem, res, callback=None, should_stop=None):
                          time_limit_s=_remaining(s, res.solve_time_s),
                          max_iterations=int(s.refine_max_iterations),
                          eps_px=float(s.refine_eps_px or s.eps_px))
+    kw = {} if stop_when is None else dict(stop_when=stop_when)
     r2 = scp.solve(rp, res.z, ps, callback=scp.renumbered(callback, res.iterations),
-                   should_stop=should_stop)
-    used = r2.status == Outcome.CONVERGED
-    combined = scp.chain(res, r2, used, label='mode-fixed refinement')
-    return combined, Refinement(status=r2.status, message=r2.message,
+                   should_stop=should_stop, **kw)
+    abandoned = bool(r2.early_stop)
+    used = r2.status == Outcome.CONVERGED and not abandoned
+    message = f'given up: {r2.message}' if abandoned else r2.message
+    combined = scp.chain(res, dataclasses.replace(r2, message=message), used,
+                         label='mode-fixed refinement')
+    return combined, Refinement(status=r2.status, message=message,
                                 iterations=r2.iterations, modes=tuple(fix.describe()),
-                                used=used), compile_s
+                                used=used, abandoned=abandoned), compile_s
 
 
 def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):

@@ -1,5 +1,8 @@
 """Mode-fixed refinement: the branch rows of Ψ, the stance rows, the mode reading, and their
 Jacobians (central differences) in a refinement problem."""
+import dataclasses
+from types import SimpleNamespace
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -291,8 +294,6 @@ def test_modes_stable_fires_once_the_modes_stood_for_n_iterates_at_a_small_delta
     first of them (from the n-th on) solved at δ ≤ ``refine_switch_ratio`` δ_min with J_ep ≤
     ε_ep; another reading starts the count again; 0 (the literal rule) or no refinement: no
     hook."""
-    from types import SimpleNamespace
-
     from ciscvx_core.pipeline import modes_stable
     p = refinement_problem
     base = p.settings.replace(refine_switch_ratio=10.0)        # δ ≤ 0.01
@@ -323,13 +324,15 @@ def test_modes_stable_fires_once_the_modes_stood_for_n_iterates_at_a_small_delta
     assert 'delta=0.001 <= 0.001' in hook(SimpleNamespace(records=(_record(1e-3),), z=z))
 
 
-@pytest.mark.parametrize('refined', [False, True])
+@pytest.mark.parametrize('outcome', ['converged', 'max_iterations', 'given up'])
 def test_an_early_stop_refines_from_there_and_resumes_algorithm_1_when_that_fails(
-        monkeypatch, refined):
+        monkeypatch, outcome):
     """Algorithm 1 stopped early (here: a hook that fires at iteration 3). A refinement that
-    converges ends the solve (Algorithm 1 does not go on); one that fails hands back to
-    Algorithm 1, which goes on from iteration 4 with its homotopy history (to its own
-    criteria, here the iteration limit) and the history numbers every run in order."""
+    converges ends the solve (Algorithm 1 does not go on); one that fails, or that its cost
+    guard gave up, hands back to Algorithm 1, which goes on from iteration 4 with its homotopy
+    history (to its own criteria, here the iteration limit), and the history numbers every run
+    in order."""
+    refined = outcome == 'converged'
     from ciscvx_core import pipeline, scp
     from ciscvx_core.outcome import Outcome
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=6,
@@ -339,18 +342,20 @@ def test_an_early_stop_refines_from_there_and_resumes_algorithm_1_when_that_fail
         lambda state: 'three' if state.iteration == 3 else ''))
     real_solve, runs = scp.solve, []
 
-    def refine_solve(problem, z0, ps, callback=None, should_stop=None):
-        assert ps.fixed_delta
+    def refine_solve(problem, z0, ps, callback=None, should_stop=None, stop_when=None):
+        assert ps.fixed_delta and stop_when is not None       # the cost guard
         out = real_solve(problem, z0, ps.replace(max_iterations=1), callback, should_stop)
         runs.append(out)
-        status = Outcome.CONVERGED if refined else Outcome.MAX_ITERATIONS
-        return scp.ScpResult(**{**out.__dict__, 'status': status, 'message': f'fake {status}'})
+        status = Outcome.MAX_ITERATIONS if outcome == 'max_iterations' else Outcome.CONVERGED
+        early = 'too dear' if outcome == 'given up' else ''
+        return scp.ScpResult(**{**out.__dict__, 'status': status, 'message': f'fake {status}',
+                                'early_stop': early})
     monkeypatch.setattr(pipeline.scp, 'solve', refine_solve)
     seen = []
     out = pipeline.solve(task, settings, model=model, callback=seen.append)
     assert len(runs) == 1 and runs[0].history[0].delta <= settings.delta_min
     stop = dict(iteration=3, reason='three',
-                refinement='converged' if refined else 'max_iterations')
+                refinement='given up: fake converged' if outcome == 'given up' else outcome)
     assert out.profile.early_stops == (stop,)
     assert [r.iteration for r in out.history] == [r.iteration for r in seen] == list(
         range(1, out.iterations + 1))
@@ -367,3 +372,15 @@ def test_an_early_stop_refines_from_there_and_resumes_algorithm_1_when_that_fail
         assert out.profile.algorithm1_end == 'criteria'
         assert 'Algorithm 1 resumed: reached max_iterations=6' in out.message
         assert out.profile.iterations_by_phase['refine'] == 1
+
+
+def test_the_cost_guard_of_an_early_refinement():
+    from ciscvx_core.pipeline import _cost_guard
+    s = SolverSettings(refine_early_cost_rise=1.0)
+    guard = _cost_guard(s, 0.4)
+
+    def at(cost):
+        return guard(SimpleNamespace(records=(dataclasses.replace(_record(1e-3), cost=cost),)))
+    assert at(0.79) == '' and 'exceeds 0.8 (2 x' in at(0.81)
+    assert _cost_guard(s.replace(refine_early_cost_rise=0.0), 0.4) is None
+    assert _cost_guard(s, float('nan')) is None

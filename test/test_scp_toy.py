@@ -336,7 +336,7 @@ def test_stop_when_ends_algorithm_1_early_and_resume_goes_on_as_if_it_had_not_st
     assert calls == list(range(1, k + 1))
     assert early.status == Outcome.CONVERGED and early.early_stop == 'seven is enough'
     assert early.iterations == k and early.best_iteration == k
-    assert 'stopped early after 7 iterations: seven is enough' in early.message
+    assert early.message == 'stopped early after 7 iterations: seven is enough'
     np.testing.assert_array_equal(early.z, state.z)
     np.testing.assert_allclose(early.z, scp.solve(Toy(), z0, SETTINGS.replace(
         max_iterations=k)).z, rtol=1e-9, atol=1e-12)

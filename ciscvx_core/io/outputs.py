@@ -99,7 +99,8 @@ def summary_dict(result):
                 impacts=np.asarray(result.plan.impact).astype(int).tolist(),
                 verification=result.verification.as_dict(),
                 refinement=(None if result.refinement is None
-                            else dataclasses.asdict(result.refinement)),
+                            else {k: v for k, v in dataclasses.asdict(result.refinement).items()
+                                  if k != 'abandoned'}),
                 settings=result.settings.as_dict(),
                 profile=None if result.profile is None else result.profile.as_dict(),
                 history=history_rows(result))

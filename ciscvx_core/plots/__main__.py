@@ -10,7 +10,8 @@ def main(argv=None):
                                      description='Write the HTML figures of a solution.npz.')
     parser.add_argument('solution', help='solution.npz')
     parser.add_argument('out_dir', help='folder for the .html files')
-    parser.add_argument('--history', help='JSON list of {iteration, delta, J_px, J_ep, cost}')
+    parser.add_argument('--history', help='JSON list of {iteration, delta, J_px, J_ep, cost}, '
+                        'or a summary.json (its history, with the phases)')
     parser.add_argument('--intermediate', type=int, default=2,
                         help='faint poses drawn per node interval on the gait figure')
     args = parser.parse_args(argv)

@@ -277,7 +277,7 @@ def result(state: ScpState) -> ScpResult:
 
 def stop_early(state: ScpState, reason: str) -> ScpState:
     """End a running state at its current iterate z_j with ``reason`` (an extra termination
-    criterion of Algorithm 1, see :func:`run`): status CONVERGED, ``early_stop = reason``, the
+    criterion, see :func:`run`): status CONVERGED, ``early_stop = reason``, the
     returned iterate is z_j."""
     if state.done:
         return state
@@ -285,7 +285,7 @@ def stop_early(state: ScpState, reason: str) -> ScpState:
     rec = state.records[-1] if state.records else None
     key = _best_key(rec.J_ep, rec.delta, j, state.settings.eps_ep) if rec else state.best_key
     return _finish(state, Outcome.CONVERGED,
-                   f'Algorithm 1 stopped early after {j} iterations: {reason}', early_stop=reason,
+                   f'stopped early after {j} iterations: {reason}', early_stop=reason,
                    best_z=state.z, best_iteration=j, best_key=key)
 
 
