@@ -54,7 +54,9 @@ def _ms(rec):
 @dataclass(frozen=True)
 class PhaseProfile:
     """One phase: ``iterations``, ``seconds`` (sum of its iterations' phase times) and the
-    ``first`` and ``last`` iteration index in it (0 when the phase is empty)."""
+    ``first`` and ``last`` iteration index in it (0 when the phase is empty). When a refinement
+    entered early failed and Algorithm 1 went on, the phases interleave and their spans
+    overlap."""
 
     iterations: int = 0
     seconds: float = 0.0
