@@ -154,6 +154,45 @@ def bench_solve_rows(d):
     return rows
 
 
+def bench_task_rows(d):
+    """One row per task of ``bench_solve.json``: its ``literal`` and ``default`` runs side by
+    side (``literal.*``, ``default.*``) and its ratios."""
+    rows = []
+    for t in d['tasks']:
+        stem = os.path.splitext(os.path.basename(t['task']))[0]
+        runs = t['runs']
+        row = dict(literal=runs['literal'], default=runs['default'],
+                   ratio_iterations=t['ratio_iterations'], ratio_time=t['ratio_time'])
+        row['torque_change'] = (runs['default']['torque_cost'] / runs['literal']['torque_cost']
+                                - 1.0)
+        row['verified'] = (runs['literal']['verification']['passed']
+                           and runs['default']['verification']['passed'])
+        rows.append((f'`{stem}`', row))
+    return rows
+
+
+def exploration_refine_rows(d):
+    """``speed_exploration.json``: one row per refinement started from a traced iterate."""
+    rows = []
+    for task, runs in d['refine_from'].items():
+        literal = d['literal_torque_cost'][task]
+        for r in runs:
+            rows.append((f'`{task}`', dict(r, torque_change=r['torque_cost'] / literal - 1.0,
+                                           total=r['start_iteration'] + r['iterations'])))
+    return rows
+
+
+def exploration_rule_rows(d):
+    """``speed_exploration.json``: one row per solve with a choice of the rules' settings."""
+    rows = []
+    for r in d['rules']:
+        literal = d['literal_torque_cost'][r['task']]
+        text = ', '.join(f'`{k}` {v:g}' for k, v in r['settings'].items())
+        rows.append((f"`{r['task']}`", dict(r, settings_text=text,
+                                            torque_change=r['torque_cost'] / literal - 1.0)))
+    return rows
+
+
 def preload_rows(d):
     return [(f'`{robot}`', p) for robot, p in sorted(d['preload'].items())]
 
@@ -202,6 +241,9 @@ class Table:
     expand: object = None  # data -> [(label, row dict)]: several rows from one file
 
 
+BENCH_SOLVE_CMD = ('python -m ciscvx_core bench-solve --tasks config/monopod_reduced.yaml,'
+                   'config/monopod_flat.yaml,config/biped_sinusoid.yaml --json '
+                   'benchmarks/results/bench_solve.json')
 SOLVE_CMD = ('python -m ciscvx_core solve --task config/TASK.yaml --out DIR --no-figures '
              '--quiet')
 SHIPPED_TASKS = ('monopod_reduced', 'monopod_flat', 'biped_sinusoid')
@@ -308,9 +350,7 @@ TABLES = {
     # docs/solver.md and README.md: the solve benchmark, literal Algorithm 1 against the defaults
     'bench_solve': Table(
         rows=(('', 'bench_solve.json'),), label='task', expand=bench_solve_rows,
-        command=('python -m ciscvx_core bench-solve --tasks '
-                 'config/monopod_reduced.yaml,config/monopod_flat.yaml --json '
-                 'benchmarks/results/bench_solve.json'),
+        command=BENCH_SOLVE_CMD,
         columns=(
             Column('run', 'run', code),
             Column('status', 'status', code),
@@ -327,11 +367,47 @@ TABLES = {
         note=('`literal`: the defaults before the speed rules (Algorithm 1 to its own '
               'criteria, then the refinement); `default`: the defaults of '
               '`ciscvx_core/config.py`. The warm-started run is not measured yet.')),
+    # README.md: the same file, one row per task
+    'bench_summary': Table(
+        rows=(('', 'bench_solve.json'),), label='task', expand=bench_task_rows,
+        command=BENCH_SOLVE_CMD,
+        columns=(
+            Column('SCP iterations, literal → default', lambda d: (
+                f"{d['literal']['iterations']} → {d['default']['iterations']}")),
+            Column('solve [s], literal → default', lambda d: (
+                f"{d['literal']['solve_time_s']:.1f} → {d['default']['solve_time_s']:.1f}")),
+            Column('iterations / literal', 'ratio_iterations', fixed(2)),
+            Column('torque vs literal', 'torque_change', signed_percent),
+            Column('both verified', 'verified', yes_no),
+        )),
+    # docs/solver.md: the measurements behind the rules
+    'speed_refine_from': Table(
+        rows=(('', 'speed_exploration.json'),), label='task', expand=exploration_refine_rows,
+        command=('python -m benchmarks.speed_exploration trace|refine-from (see '
+                 'benchmarks/results/README.md)'),
+        columns=(
+            Column('refinement started at iteration', 'start_iteration', integer),
+            Column('δ there', 'start_delta', sig(3)),
+            Column('refinement', 'status', code),
+            Column('its iterations', 'iterations', integer),
+            Column('total', 'total', integer),
+            Column('torque vs literal', 'torque_change', signed_percent),
+            Column('verified', 'verified', yes_no),
+        )),
+    'speed_rules': Table(
+        rows=(('', 'speed_exploration.json'),), label='task', expand=exploration_rule_rows,
+        command='python -m ciscvx_core bench-solve --runs default --set NAME=VALUE ...',
+        columns=(
+            Column('settings', 'settings_text'),
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('descent + tail + refine', phase_split),
+            Column('torque vs literal', 'torque_change', signed_percent),
+            Column('verified', 'verified', yes_no),
+        )),
     'bench_preload': Table(
         rows=(('', 'bench_solve.json'),), label='robot', expand=preload_rows,
-        command=('python -m ciscvx_core bench-solve --tasks '
-                 'config/monopod_reduced.yaml,config/monopod_flat.yaml --json '
-                 'benchmarks/results/bench_solve.json'),
+        command=BENCH_SOLVE_CMD,
         columns=(
             Column('preload, cold JAX cache [s]', 'cold_s', fixed(1)),
             Column('preload, warm JAX cache [s]', 'warm_s', fixed(1)),
