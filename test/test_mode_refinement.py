@@ -1,5 +1,8 @@
 """Mode-fixed refinement: the branch rows of Ψ, the stance rows, the mode reading, and their
 Jacobians (central differences) in a refinement problem."""
+import dataclasses
+from types import SimpleNamespace
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -173,11 +176,12 @@ def test_stance_rows_on_a_finer_integration_hold_between_the_substep_points(refi
 
 
 def test_a_verification_failure_keeps_the_refinement_note(monkeypatch):
-    """Algorithm 1 converged, the refinement did not, the plan fails verification: the message
-    says both (the verification report replaced the note before)."""
+    """Algorithm 1 converged (the literal rule: to its own criteria), the refinement did not,
+    the plan fails verification: the message says both (the verification report replaced the
+    note before)."""
     from ciscvx_core import pipeline, scp
     from ciscvx_core.outcome import Outcome
-    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12)
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, refine_after_stable=0)
     model, task = _monopod_task(settings)
     stages = []
 
@@ -274,3 +278,109 @@ def test_theta_nonpenetration_row_is_minus_sd_and_data_at_the_first_node(refinem
     others = np.setdiff1d(np.arange(th.value.shape[1]), rows)
     np.testing.assert_allclose(th.value[0, others], raw[others], rtol=1e-10, atol=1e-12)
     assert any(np.any(j[1:, rows] != 0.0) for j in th.jac.values()), 'later nodes keep theirs'
+
+
+# -- early entry into the refinement (refine_after_stable) ------------------------------------
+def _record(delta, J_ep=0.0, iteration=1):
+    from ciscvx_core.scp import IterationRecord
+    return IterationRecord(iteration=iteration, delta=delta, J_px=1e-3, J_ep=J_ep, cost=0.0,
+                           subproblem_status='solved', phase_ms={}, elapsed_s=0.0,
+                           rule='shrink')
+
+
+def test_modes_stable_fires_once_the_modes_stood_for_n_iterates_at_a_small_delta(
+        refinement_problem):
+    """The hook counts the iterates in a row whose contact modes are the same, and fires at the
+    first of them (from the n-th on) solved at δ ≤ ``refine_switch_ratio`` δ_min with J_ep ≤
+    ε_ep; another reading starts the count again; 0 (the literal rule) or no refinement: no
+    hook."""
+    from ciscvx_core.pipeline import modes_stable
+    p = refinement_problem
+    base = p.settings.replace(refine_switch_ratio=10.0)        # δ ≤ 0.01
+    assert modes_stable(p, base.replace(refine_after_stable=0)) is None
+    assert modes_stable(p, base.replace(refine_after_stable=3, refine_modes=False)) is None
+    hook = modes_stable(p, base.replace(refine_after_stable=3))
+    z = p.initial_guess()
+    sol = p.layout.unpack(z)
+    avg = np.tile([1.0, 0.0, 1e-4, 0.0, 0.9], (p.N - 1, 1))      # loaded, sticking
+    y = np.zeros((p.N, N_CC))
+    y[1:] = np.cumsum(avg * (sol['S'] / p.scales.t_nominal)[:, None], axis=0)
+    sol['Xm'][:, p.aug.cc], sol['Xp'][:, p.aug.cc] = y, y
+    other = p.layout.pack(sol)          # another contact reading on every interval
+    assert (mode_fix(p, p.layout.unpack(other)).describe()
+            != mode_fix(p, p.layout.unpack(z)).describe())
+
+    def ask(delta, J_ep=0.0, at=z):
+        return hook(SimpleNamespace(records=(_record(delta, J_ep),), z=at))
+    assert [ask(0.02), ask(0.001)] == ['', '']                  # 2 of 3
+    assert ask(0.02) == ''                                      # 3, but δ above 0.01
+    assert ask(0.005, J_ep=1.0) == ''                           # 4, linearized rows violated
+    assert 'unchanged for 5 iterations, delta=0.005 <= 0.01' in ask(0.005)
+    assert [ask(0.001, at=other), ask(0.001, at=other)] == ['', '']   # a new count
+    assert ask(0.001, at=other).startswith('contact modes (S')
+    # refine_switch_ratio 1: only at δ_min
+    hook = modes_stable(p, base.replace(refine_after_stable=1, refine_switch_ratio=1.0))
+    assert hook(SimpleNamespace(records=(_record(2e-3),), z=z)) == ''
+    assert 'delta=0.001 <= 0.001' in hook(SimpleNamespace(records=(_record(1e-3),), z=z))
+
+
+@pytest.mark.parametrize('outcome', ['converged', 'max_iterations', 'given up'])
+def test_an_early_stop_refines_from_there_and_resumes_algorithm_1_when_that_fails(
+        monkeypatch, outcome):
+    """Algorithm 1 stopped early (here: a hook that fires at iteration 3). A refinement that
+    converges ends the solve (Algorithm 1 does not go on); one that fails, or that its cost
+    guard gave up, hands back to Algorithm 1, which goes on from iteration 4 with its homotopy
+    history (to its own criteria, here the iteration limit), and the history numbers every run
+    in order."""
+    refined = outcome == 'converged'
+    from ciscvx_core import pipeline, scp
+    from ciscvx_core.outcome import Outcome
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=6,
+                              refine_after_stable=1)
+    model, task = _monopod_task(settings)
+    monkeypatch.setattr(pipeline, 'modes_stable', lambda problem, s: (
+        lambda state: 'three' if state.iteration == 3 else ''))
+    real_solve, runs = scp.solve, []
+
+    def refine_solve(problem, z0, ps, callback=None, should_stop=None, stop_when=None):
+        assert ps.fixed_delta and stop_when is not None       # the cost guard
+        out = real_solve(problem, z0, ps.replace(max_iterations=1), callback, should_stop)
+        runs.append(out)
+        status = Outcome.MAX_ITERATIONS if outcome == 'max_iterations' else Outcome.CONVERGED
+        early = 'too dear' if outcome == 'given up' else ''
+        return scp.ScpResult(**{**out.__dict__, 'status': status, 'message': f'fake {status}',
+                                'early_stop': early})
+    monkeypatch.setattr(pipeline.scp, 'solve', refine_solve)
+    seen = []
+    out = pipeline.solve(task, settings, model=model, callback=seen.append)
+    assert len(runs) == 1 and runs[0].history[0].delta <= settings.delta_min
+    stop = dict(iteration=3, reason='three',
+                refinement='given up: fake converged' if outcome == 'given up' else outcome)
+    assert out.profile.early_stops == (stop,)
+    assert [r.iteration for r in out.history] == [r.iteration for r in seen] == list(
+        range(1, out.iterations + 1))
+    rules = [r.rule for r in out.history]
+    if refined:      # the refinement's iterate, then the verification (of a fake plan)
+        assert out.iterations == 4 and rules[3] == 'fixed'
+        assert out.profile.algorithm1_end == 'modes_stable'
+        assert out.status in (Outcome.CONVERGED, Outcome.VERIFICATION_FAILED)
+        assert out.refinement.used
+    else:            # 3 of Algorithm 1, 1 refinement, Algorithm 1 on to its limit of 6
+        assert out.iterations == 7 and rules[3] == 'fixed' and 'fixed' not in rules[4:]
+        assert out.history[4].delta == out.history[2].delta_next
+        assert out.status is Outcome.MAX_ITERATIONS and out.refinement is None
+        assert out.profile.algorithm1_end == 'criteria'
+        assert 'Algorithm 1 resumed: reached max_iterations=6' in out.message
+        assert out.profile.iterations_by_phase['refine'] == 1
+
+
+def test_the_cost_guard_of_an_early_refinement():
+    from ciscvx_core.pipeline import _cost_guard
+    s = SolverSettings(refine_early_cost_rise=1.0)
+    guard = _cost_guard(s, 0.4)
+
+    def at(cost):
+        return guard(SimpleNamespace(records=(dataclasses.replace(_record(1e-3), cost=cost),)))
+    assert at(0.79) == '' and 'exceeds 0.8 (2 x' in at(0.81)
+    assert _cost_guard(s.replace(refine_early_cost_rise=0.0), 0.4) is None
+    assert _cost_guard(s, float('nan')) is None
