@@ -6,6 +6,7 @@ planner, the benchmarks): ``Task`` + ``SolverSettings`` in, a :class:`SolveResul
 is a value: its ``status`` (an :class:`~ciscvx_core.outcome.Outcome`) says what happened, and the
 plan of the best iterate and its verification report are still returned.
 """
+import collections
 import dataclasses
 import threading
 import time
@@ -22,19 +23,26 @@ from .transcription.modes import ModeFix, mode_fix
 from .transcription.problem import CitoProblem
 from .transcription.trajectory import Verification, plan_from_solution, verify
 
-_MODELS = {}
+MODEL_CACHE_SIZE = 8        # robot models (with their compiled kernels) kept per process
+_MODELS = collections.OrderedDict()
 _MODELS_LOCK = threading.Lock()
 
 
 def robot_model(name, settings=None):
     """The ``RobotModel`` for ``name`` with the contact parameters of ``settings``, built once
-    per process (compiled kernels are keyed by the model, so reuse matters)."""
+    per process (compiled kernels are keyed by the model, so reuse matters). The last
+    ``MODEL_CACHE_SIZE`` distinct (robot, friction, restitution) are kept: goals that each
+    override the friction cannot grow the process without bound."""
     settings = settings or SolverSettings()
     key = (name, settings.friction, settings.restitution)
     with _MODELS_LOCK:
-        if key not in _MODELS:
+        if key in _MODELS:
+            _MODELS.move_to_end(key)
+        else:
             _MODELS[key] = load_robot(name, friction=settings.friction,
                                       restitution=settings.restitution)
+            while len(_MODELS) > MODEL_CACHE_SIZE:
+                _MODELS.popitem(last=False)
         return _MODELS[key]
 
 
@@ -129,9 +137,13 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
     z0 = problem.initial_guess(reference=reference)
     problem.warmup(z0)                                 # jit compile or persistent-cache load
     compile_s = time.perf_counter() - t0               # kernels of the guess and linearization
-    res, refinement, stops, refine_compile_s = _algorithm1_and_refinement(
-        problem, z0, callback, should_stop)
-    compile_s += refine_compile_s
+    bad = _nonfinite_groups(problem, z0)
+    if bad:                                  # no SCP from it: the answer is a typed failure
+        res, refinement, stops = _unsolvable_guess(problem, z0, bad), None, []
+    else:
+        res, refinement, stops, refine_compile_s = _algorithm1_and_refinement(
+            problem, z0, callback, should_stop)
+        compile_s += refine_compile_s
     sol = problem.layout.unpack(res.z)
     t0 = time.perf_counter()
     plan = plan_from_solution(problem, sol)
@@ -158,6 +170,31 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
                                       stops[-1]['end'] if stops else scp.profile.END_CRITERIA,
                                       [{k: v for k, v in st.items() if k != 'end'}
                                        for st in stops if st['reason']]))
+
+
+def _nonfinite_groups(problem, z):
+    """Names of the variable groups of ``z`` (``layout.unpack``) with non-finite entries."""
+    return [name for name, a in problem.layout.unpack(z).items()
+            if not np.all(np.isfinite(np.asarray(a, dtype=float)))]
+
+
+def _unsolvable_guess(problem, z0, bad):
+    """The ``ScpResult`` of a start the SCP cannot take: the initial guess has non-finite
+    entries in groups ``bad`` (e.g. the auxiliary states integrated over long intervals of a
+    steep terrain overflow). Status NUMERICAL_ERROR, no iteration; the returned iterate is
+    ``z0`` with its non-finite entries set to 0 (the plan integrated from it may still hold
+    non-finite samples; it is not valid and its verification fails)."""
+    s = problem.settings
+    nan = float('nan')
+    return scp.ScpResult(
+        status=Outcome.NUMERICAL_ERROR,
+        message=(f'the initial guess has non-finite values in {", ".join(bad)} (horizon '
+                 f'{problem.task.t_min:g}-{problem.task.t_max:g} s over {problem.N - 1} '
+                 'intervals); try more nodes, a shorter horizon or a gentler terrain'),
+        iterations=0, z=np.nan_to_num(np.asarray(z0, dtype=float), nan=0.0, posinf=0.0,
+                                      neginf=0.0),
+        history=[], delta=float(s.delta0), J_px=nan, J_ep=nan, cost=nan, solve_time_s=0.0,
+        phase_ms={})
 
 
 def modes_stable(problem, settings):

@@ -314,6 +314,29 @@ def test_the_bounds_themselves_pass():
         assert seconds < ANSWER_BOUND_S
 
 
+def test_a_valid_goal_whose_naive_guess_overflows_ends_in_numerical_error():
+    """At the bounds (1 m amplitude, 5 cm wavelength, 60 s on 49 intervals) the naive guess's
+    node states overflow: the solve answers NUMERICAL_ERROR with the reason, without raising and
+    without an SCP iteration, and the message says so (UNKNOWN is for bugs only)."""
+    from ciscvx_core.pipeline import solve
+    q0 = [float(v) for v in robot_model('monopod').default_qpos]
+    q0[1] += limits.MAX_TERRAIN_AMPLITUDE + 0.01
+    d = {'robot': 'monopod', 'initial': {'qpos': q0},
+         'terrain': {'type': 'sinusoid', 'amplitude': limits.MAX_TERRAIN_AMPLITUDE,
+                     'wavelength': limits.MIN_TERRAIN_WAVELENGTH},
+         'goal': {'qpos': [q0[0] + 0.2, None, None, None]},
+         'horizon': {'min': limits.MIN_FINAL_TIME, 'max': limits.MAX_FINAL_TIME},
+         'solver': {'nodes': 50, 'substeps': 10}}
+    task, solver, model = task_from_dict(d, lambda name, s: robot_model(name))
+    res = solve(task, solver, model=model)
+    assert res.status is Outcome.NUMERICAL_ERROR and not res.valid
+    assert res.iterations == 0 and 'initial guess has non-finite values in Xm' in res.message
+    assert not res.verification.passed
+    msg = convert.plan_to_msg(res, 'overflow')        # the answer a client gets
+    assert not msg.valid and msg.status == convert.codes(Outcome.NUMERICAL_ERROR)[0]
+    assert msg.error_code.value == convert.codes(Outcome.NUMERICAL_ERROR)[1]
+
+
 # ------------------------------------------------------------------------------------------------
 # nesting and other exceptions (point 3: UNKNOWN is for bugs only)
 # ------------------------------------------------------------------------------------------------
@@ -630,3 +653,16 @@ def test_the_docs_list_every_limit_with_its_value():
         assert cells[2] == limits.limit_text(name), (name, cells)
         for one in code.split('/'):
             assert f'`{one.strip()}`' in rows[name], (name, code)
+
+
+def test_robot_models_are_kept_for_the_last_few_contact_settings_only():
+    """Goals that each override the friction do not grow the model cache without bound: the
+    last ``MODEL_CACHE_SIZE`` (robot, friction, restitution) are kept, the oldest rebuilt."""
+    from ciscvx_core import pipeline
+    n = pipeline.MODEL_CACHE_SIZE
+    models = [robot_model('monopod', SolverSettings(friction=0.3 + 0.01 * i))
+              for i in range(n + 1)]
+    assert len(pipeline._MODELS) <= n
+    assert robot_model('monopod', SolverSettings(friction=0.3 + 0.01 * n)) is models[-1]
+    assert robot_model('monopod', SolverSettings(friction=0.3)) is not models[0]
+    assert robot_model('monopod', SolverSettings(friction=0.3)).mu == pytest.approx(0.3)

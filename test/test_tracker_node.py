@@ -183,6 +183,21 @@ def test_newer_plan_replaces_the_running_replay(ros):
     assert not any(s.done for s in rig.of('slow'))
 
 
+def test_an_answer_without_trajectory_leaves_the_running_replay_alone(ros):
+    rig = Rig(ros, real_time_factor=1.0)
+    rig.send(standing_plan('slow', duration=1.0, n=21))
+    assert ros.wait_for(lambda: len(rig.of('slow')) >= 3, 10.0)
+    from ciscvx_core.outcome import Outcome
+    rejected = convert.empty_plan('bad-goal', Outcome.INVALID_STATE, 'state out of range',
+                                  'monopod')
+    assert not rejected.valid and not rejected.joint_trajectory.points
+    rig.send(rejected)
+    last = rig.final('slow', 20.0)
+    assert last.status == TrackingState.STATUS_DONE
+    assert last.sim_time == pytest.approx(last.plan_duration, abs=0.003)
+    assert rig.of('bad-goal') == []
+
+
 def test_replays_a_real_plan_from_the_planner(ros):
     from test_planner_node import goal_msg, make_planner
     from ciscvx_interfaces.msg import GoalState

@@ -125,6 +125,12 @@ class TrackerNode(Node):
                              frame_skip=int(self._param('ps_frame_skip')))
 
     def _on_plan(self, plan):
+        if not plan.valid and not plan.joint_trajectory.points:
+            # the planner's answer without a trajectory (a rejected goal, a solve that raised):
+            # there is nothing to replay, and a replay under way goes on
+            self.get_logger().info(f'plan {plan.request_id!r} carries no trajectory '
+                                   f'(status {plan.status_text!r}); ignored')
+            return
         with self._cond:
             self._pending = plan
             self._generation += 1
