@@ -51,6 +51,16 @@ def _fmt(x, spec='.4g'):
         return str(x)
 
 
+def phase_profile_text(profile):
+    """One line of ``summary.json``'s ``profile``: iterations and seconds of the delta descent,
+    the delta_min tail and the refinement, Algorithm 1's updates and how it ended."""
+    ph, up = profile['phases'], profile['updates']
+    parts = [f'{name} {ph[name]["iterations"]} it / {ph[name]["seconds"]:.1f} s'
+             for name in ('descent', 'tail', 'refine')]
+    return (', '.join(parts) + f'; Algorithm 1: {up["bisect"]} bisect, {up["hold"]} hold, '
+            f'{up["shrink"]} shrink, ended by {profile["algorithm1_end"]}')
+
+
 def _table(rows):
     width = max(len(k) for k, _ in rows)
     return '\n'.join(f'  {k.ljust(width)}  {v}' for k, v in rows)
@@ -228,9 +238,11 @@ def run(args):
         try:
             import json
             with open(os.path.join(solved_dir, 'summary.json')) as f:
-                rows.insert(6, ('torque cost', f'{json.load(f)["torque_cost"]:.4g} N^2 m^2 s '
-                                '(integral of the squared joint torques)'))
-        except (OSError, ValueError, KeyError):
+                solved = json.load(f)
+            rows.insert(6, ('torque cost', f'{solved["torque_cost"]:.4g} N^2 m^2 s '
+                            '(integral of the squared joint torques)'))
+            rows.insert(3, ('phase profile', phase_profile_text(solved['profile'])))
+        except (OSError, ValueError, KeyError, TypeError):
             pass
         if os.path.isdir(solved_dir):
             files = sorted(os.listdir(solved_dir))

@@ -1,11 +1,13 @@
 """solution.npz <-> Plan (ciscvx_core.io.outputs): the round trip and the files of before."""
 import json
+import os
 
 import numpy as np
 import pytest
 
 from ciscvx_core.io.outputs import NPZ_KEYS, npz_arrays, read_npz, write_npz
 from ciscvx_core.plan import Plan
+from conftest import REPO
 from test_plots import make_arrays, plan_of
 
 
@@ -77,3 +79,15 @@ def test_read_npz_rejects_inconsistent_arrays(tmp_path):
     np.savez(tmp_path / 'bad.npz', **arrays)
     with pytest.raises(ValueError, match='sd'):
         read_npz(tmp_path / 'bad.npz')
+
+
+def test_the_demo_prints_the_phase_profile_of_the_summary():
+    from ciscvx_ros.demo import phase_profile_text
+    with open(os.path.join(REPO, 'benchmarks', 'results', 'solve', 'monopod_reduced',
+                           'summary.json')) as f:
+        profile = json.load(f)['profile']
+    text = phase_profile_text(profile)
+    for name in ('descent', 'tail', 'refine'):
+        assert f'{name} {profile["phases"][name]["iterations"]} it' in text
+    assert f'{profile["updates"]["shrink"]} shrink' in text
+    assert text.endswith(profile['algorithm1_end'])
