@@ -273,7 +273,8 @@ def test_headless_rendering_writes_frames_and_video(tmp_path):
     frames = sorted(f for f in os.listdir(tmp_path) if f.endswith('.png'))
     assert len(frames) == 6, (proc.stdout, frames)      # steps 0, 25, ..., 125 of 0.002 s
     videos = [f for f in os.listdir(tmp_path) if f.startswith('replay.')]
-    assert len(videos) == 1 and os.path.getsize(tmp_path / videos[0]) > 1000
+    assert sorted(videos) == ['replay.gif', 'replay.mp4']
+    assert all(os.path.getsize(tmp_path / v) > 1000 for v in videos)
     import imageio.v2 as iio
     img = iio.imread(tmp_path / frames[0])
     assert img.shape == (240, 320, 3) and img.std() > 5     # not a blank frame

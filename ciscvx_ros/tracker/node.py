@@ -70,8 +70,8 @@ class TrackerNode(Node):
                        '<render_dir>/<request_id>/ (empty = off)')
         params.declare(self, 'render_fps', 30.0, 'rendered frames per simulated second', lo=0.1,
                        hi=1000.0)
-        params.declare(self, 'render_width', 320, 'frame width, px', lo=16, hi=4096)
-        params.declare(self, 'render_height', 240, 'frame height, px', lo=16, hi=4096)
+        params.declare(self, 'render_width', 640, 'frame width, px', lo=16, hi=4096)
+        params.declare(self, 'render_height', 480, 'frame height, px', lo=16, hi=4096)
         params.declare(self, 'frame_id', 'world', 'frame of the robot markers and parent frame '
                        'of the root transform on /tf')
         params.declare(self, 'record_bag', '', 'write every message the tracker publishes to a '
@@ -260,7 +260,7 @@ class TrackerNode(Node):
         every = max(1, int(round(1.0 / (fps * sim.dt))))
         return FrameRecorder(sim.model, folder, self._param('render_width'),
                              self._param('render_height'), every, 1.0 / (every * sim.dt),
-                             self.get_logger().warning)
+                             self.get_logger().warning, plan=sim.plan)
 
     def _summary(self, plan, sim, status, reason, recorder, video):
         e = sim.errors()
