@@ -105,7 +105,8 @@ class ReplayRenderer:
         self.has_skybox = bool(np.any(m.tex_type == mujoco.mjtTexture.mjTEXTURE_SKYBOX))
         self.ground = {int(g) for g in np.flatnonzero(m.geom_bodyid == 0)
                        if m.geom_type[g] in (mujoco.mjtGeom.mjGEOM_PLANE,
-                                             mujoco.mjtGeom.mjGEOM_HFIELD)}
+                                             mujoco.mjtGeom.mjGEOM_HFIELD,
+                                             mujoco.mjtGeom.mjGEOM_MESH)}
         self.gl = None
         self.context = None
         try:
@@ -245,8 +246,8 @@ class ReplayRenderer:
         scn.nlight += 1
 
     def _ground_casts_no_shadow(self):
-        """The world's planes and height fields receive shadows but cast none (a surface that
-        shadows itself through a finite shadow map shows acne: the stray dots and lines)."""
+        """The world's planes, height fields and meshes (terrain) receive shadows but cast none
+        (a surface that shadows itself through a finite shadow map shows acne)."""
         scn, ground = self.scene, self.ground
         for k in range(scn.ngeom):
             g = scn.geoms[k]
