@@ -9,8 +9,9 @@ def spin_node(make_node, name, threads, args=None):
     """Run ``make_node()`` on a multi-threaded executor until Ctrl-C or shutdown.
 
     ``threads(node) -> int`` sizes the executor. A node that cannot start because of a bad
-    parameter logs one FATAL line naming it and the process exits 1 (no traceback); every other
-    exit joins the executor and destroys the node before rclpy shuts down.
+    parameter logs one FATAL line naming it and the process exits 1 (no traceback); a Ctrl-C
+    during start-up exits 0 with one line; every other exit joins the executor and destroys the
+    node before rclpy shuts down.
     """
     rclpy.init(args=args)
     node = executor = None
@@ -21,6 +22,13 @@ def spin_node(make_node, name, threads, args=None):
                 InvalidParameterValueException) as exc:   # bad parameters: say which
             get_logger(name).fatal(f'cannot start: {exc}')
             return 1
+        except Exception:
+            if rclpy.ok():
+                raise
+            # Ctrl-C while the node was being built (the preload can take a minute): rclpy's
+            # signal handler has shut the context down under it; that is a clean exit
+            get_logger(name).info('interrupted while starting; exiting')
+            return 0
         executor = MultiThreadedExecutor(num_threads=threads(node))
         executor.add_node(node)
         executor.spin()

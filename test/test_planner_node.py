@@ -426,8 +426,9 @@ def test_shipped_config_files_load_into_the_nodes(ros):
         assert tracker.get_parameter(p.name).value == p.value, p.name
 
 
-def _run_main(module, *ros_args, seconds=None):
-    """Run ``python -m module --ros-args ...``; with ``seconds``, SIGINT after that long."""
+def _run_main(module, *ros_args, ready=None):
+    """Run ``python -m module --ros-args ...``; with ``ready``, SIGINT once a line containing
+    it was printed (a start-up under load may take long). Returns (exit code, output)."""
     import os
     import signal
     import subprocess
@@ -436,17 +437,21 @@ def _run_main(module, *ros_args, seconds=None):
     env = dict(os.environ, PYTHONPATH=REPO)
     proc = subprocess.Popen([sys.executable, '-m', module, '--ros-args', *ros_args], cwd=REPO,
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    if seconds is not None:
+    lines = []
+    if ready is not None:
+        for line in proc.stdout:           # ends when the process closes its output
+            lines.append(line)
+            if ready in line:
+                break
         deadline = time.monotonic() + 60.0
-        time.sleep(seconds)
         while proc.poll() is None and time.monotonic() < deadline:
             proc.send_signal(signal.SIGINT)
             try:
                 proc.wait(5.0)
             except subprocess.TimeoutExpired:
                 pass
-    out, _ = proc.communicate(timeout=60.0)
-    return proc.returncode, out
+    out, _ = proc.communicate(timeout=120.0)
+    return proc.returncode, ''.join(lines) + out
 
 
 def test_main_refuses_bad_parameters_with_a_readable_message():
@@ -458,7 +463,7 @@ def test_main_refuses_bad_parameters_with_a_readable_message():
 
 def test_main_serves_until_sigint_and_exits_cleanly():
     rc, out = _run_main('ciscvx_ros.planner', '-p', 'robots:=[]', '-r',
-                        '__node:=planner_main_test', seconds=6.0)
+                        '__node:=planner_main_test', ready='planner ready')
     assert 'planner ready' in out, out
     assert rc == 0, out
     assert 'terminate called' not in out and 'Traceback' not in out, out
