@@ -50,7 +50,9 @@ class SolveResult:
     modes, impacts, robot and terrain). ``history``: the ``IterationRecord`` of every
     iteration (Algorithm 1's, then the refinement's). ``profile``: the
     :class:`~ciscvx_core.scp.IterationProfile` of ``history`` (iterations and seconds per phase,
-    Algorithm 1's updates, its early stops).
+    Algorithm 1's updates, its early stops). ``warm_start``: the ``source`` of the
+    :class:`~ciscvx_core.warm_start.WarmStart` it started from (a request id, a library goal id,
+    a directory), or ``'naive'``.
     """
 
     status: Outcome
@@ -73,6 +75,7 @@ class SolveResult:
     settings: SolverSettings
     refinement: object = None   # Refinement, or None when it did not run
     profile: object = None      # scp.IterationProfile
+    warm_start: str = 'naive'   # where the start came from: a WarmStart's source, or 'naive'
 
     @property
     def valid(self):
@@ -115,18 +118,28 @@ class Refinement:
 
 
 def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
-          reference=None):
+          reference=None, warm_start=None):
     """Solve ``task`` (a validated ``Task``) with CI-SCvx; returns a :class:`SolveResult`.
 
     ``callback(IterationRecord)`` runs after every SCP iteration; ``should_stop()`` is polled
     between iterations (cancel, time limits). ``reference``: an optional
     ``transcription.reference.ReferenceMotion`` to start from instead of the naive guess
     (``CitoProblem.initial_guess``); a bad one raises ValueError before any solve.
+    ``warm_start``: a ``warm_start.WarmStart`` (an earlier plan) to start from instead
+    (``warm_start.prepare``: its iterate, into Algorithm 1's δ_min tail; the result's
+    ``settings`` are those it ran with, its ``warm_start`` the plan's source, or 'naive' when
+    the plan did not fit); the same convergence test and verification apply.
     """
     settings = settings or SolverSettings()
-    problem = build_problem(task, settings, model)
-    t0 = time.perf_counter()
-    z0 = problem.initial_guess(reference=reference)
+    source = 'naive'
+    if warm_start is not None:                         # its iterate counts as compile time
+        from .warm_start import prepare
+        t0 = time.perf_counter()
+        problem, z0, settings, source = prepare(warm_start, task, settings, model)
+    else:
+        problem = build_problem(task, settings, model)
+        t0 = time.perf_counter()
+        z0 = problem.initial_guess(reference=reference)
     problem.warmup(z0)                                 # jit compile or persistent-cache load
     compile_s = time.perf_counter() - t0               # kernels of the guess and linearization
     res, refinement, stops, refine_compile_s = _algorithm1_and_refinement(
@@ -153,7 +166,7 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
         delta=res.delta, J_px=res.J_px, J_ep=res.J_ep, cost=res.cost, torque_cost=torque_cost,
         final_time_s=float(np.sum(sol['S'])), verification=verification, plan=plan,
         history=list(res.history), model=problem.model, task=task, settings=settings,
-        refinement=refinement,
+        refinement=refinement, warm_start=source,
         profile=scp.iteration_profile(res.history, settings.delta_min,
                                       stops[-1]['end'] if stops else scp.profile.END_CRITERIA,
                                       [{k: v for k, v in st.items() if k != 'end'}

@@ -237,6 +237,34 @@ def optional(fmt):
     return lambda v: '–' if v is None else fmt(v)
 
 
+def warm_shift_rows(d):
+    """``warm_start.json``: per goal shift its naive and its warm-started solve (the warm row
+    with its torque against the naive one)."""
+    rows = []
+    for s in d['shifts']:
+        label = f"+{100 * s['shift']:.0f} % (x = {s['goal_x']:.3f} m)"
+        rows.append((label, dict(s['naive'], start='naive', torque_change=None)))
+        rows.append((label, dict(s['warm'], start='warm', torque_change=s['torque_change'])))
+    return rows
+
+
+def warm_entry_rows(d):
+    """``warm_start.json``: the +5 % goal from the default plan, one row per way into the solve
+    (``hows``) and per tail entry (``entries``: δ_0 / δ_min, stable iterates before the
+    refinement)."""
+    rows = []
+    for r in d['hows']:
+        rows.append((f"`{r['how']}`", dict(r, entry='defaults' if not r['how'].endswith('-tail')
+                                           else _entry_text(d['warm_entry']))))
+    for r in d['entries']:
+        rows.append(('`iterate-tail`', dict(r, entry=_entry_text(r))))
+    return rows
+
+
+def _entry_text(r):
+    return f"δ_0 = {r['delta_ratio']:g} δ_min, k = {r['refine_after_stable']}"
+
+
 # ------------------------------------------------------------------------------------------------
 # specs
 # ------------------------------------------------------------------------------------------------
@@ -266,6 +294,8 @@ BENCH_SOLVE_CMD = ('python -m ciscvx_core bench-solve --tasks config/monopod_red
 SOLVE_CMD = ('python -m ciscvx_core solve --task config/TASK.yaml --out DIR --no-figures '
              '--quiet')
 SHIPPED_TASKS = ('monopod_reduced', 'monopod_flat', 'biped_sinusoid')
+WARM_CMD = ('python -m benchmarks.warm_start --task config/monopod_reduced.yaml --json '
+            'benchmarks/results/warm_start.json')
 
 
 def _solve_rows():
@@ -413,7 +443,8 @@ TABLES = {
         ),
         note=('`literal`: the defaults before the speed rules (Algorithm 1 to its own '
               'criteria, then the refinement); `default`: the defaults of '
-              '`ciscvx_core/config.py`. The warm-started run is not measured yet.')),
+              '`ciscvx_core/config.py`; `warm`: the goal\'s x moved by +5 %, started from the '
+              '`default` plan (a row once the file has it).')),
     # README.md: the same file, one row per task
     'bench_summary': Table(
         rows=(('', 'bench_solve.json'),), label='task', expand=bench_task_rows,
@@ -459,6 +490,36 @@ TABLES = {
             Column('preload, cold JAX cache [s]', 'cold_s', fixed(1)),
             Column('preload, warm JAX cache [s]', 'warm_s', fixed(1)),
         )),
+    # docs/solver.md: warm starts from an earlier plan (benchmarks/warm_start.py)
+    'warm_start': Table(
+        rows=(('', 'warm_start.json'),), label='goal', expand=warm_shift_rows,
+        command=WARM_CMD,
+        columns=(
+            Column('start', 'start', code),
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('descent + tail + refine', phase_split),
+            Column('solve [s]', 'solve_time_s', fixed(2)),
+            Column('torque cost [N²m²s]', 'torque_cost', fixed(2)),
+            Column('torque vs naive', 'torque_change', signed_percent),
+            Column('verified', 'verification.passed', yes_no),
+        ),
+        note=('`warm`: from the plan of the task\'s own naive solve (0.2 m), the stored '
+              'iterate into the δ_min tail (`ciscvx_core/warm_start.py`).')),
+    'warm_entries': Table(
+        rows=(('', 'warm_start.json'),), label='entry', expand=warm_entry_rows,
+        command=WARM_CMD,
+        columns=(
+            Column('settings', 'entry'),
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('descent + tail + refine', phase_split),
+            Column('solve [s]', 'solve_time_s', fixed(2)),
+            Column('torque vs naive', 'torque_change', signed_percent),
+            Column('verified', 'verification.passed', yes_no),
+        ),
+        note=('The goal moved +5 %, started from the 0.2 m plan; k: the stable-mode iterates '
+              'before the refinement (`refine_after_stable` of the warm start).')),
     # benchmarks/README.md: our SCP iteration against the CVXPY baseline (keys of bench.py's
     # --json output, as documented in benchmarks/README.md)
     'bench': Table(

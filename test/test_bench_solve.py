@@ -24,16 +24,17 @@ def _fake_result(settings):
     return SimpleNamespace(
         status=Outcome.CONVERGED, valid=True, iterations=sum(n), solve_time_s=sum(n) / 20.0,
         compile_time_s=1.5, torque_cost=63.0 if literal else 63.5,
-        profile=IterationProfile(phases=phases, updates={}),
+        profile=IterationProfile(phases=phases, updates={}), plan=SimpleNamespace(robot='monopod'),
         verification=SimpleNamespace(as_dict=lambda: {'passed': True, 'max_defect': 1e-6}))
 
 
-def test_bench_solve_writes_the_issue_shape_with_literal_and_default_runs(tmp_path, monkeypatch):
+def test_bench_solve_writes_the_issue_shape_with_its_three_runs(tmp_path, monkeypatch):
     from ciscvx_core import pipeline
-    seen = []
+    seen, warm = [], []
 
-    def fake_solve(task, settings, model=None, **kw):
+    def fake_solve(task, settings, model=None, warm_start=None, **kw):
         seen.append(settings)
+        warm.append((task, warm_start))
         return _fake_result(settings)
     monkeypatch.setattr(pipeline, 'solve', fake_solve)
     out = tmp_path / 'bench.json'
@@ -44,8 +45,8 @@ def test_bench_solve_writes_the_issue_shape_with_literal_and_default_runs(tmp_pa
     entry, = doc['tasks']
     assert set(entry) == {'task', 'runs', 'ratio_iterations', 'ratio_time'}
     assert entry['task'] == task and set(entry['runs']) == {'literal', 'default', 'warm'}
-    assert entry['runs']['warm'] is None and any('warm' in n for n in doc['notes'])
-    for name in ('literal', 'default'):
+    assert any('warm' in n for n in doc['notes'])
+    for name in ('literal', 'default', 'warm'):
         run = entry['runs'][name]
         assert set(run) == RUN_KEYS
         assert set(run['iterations_by_phase']) == {'descent', 'tail', 'refine'}
@@ -56,7 +57,12 @@ def test_bench_solve_writes_the_issue_shape_with_literal_and_default_runs(tmp_pa
     assert entry['ratio_time'] == pytest.approx(190 / 730)
     assert doc['preload'] == {}
     # the literal run: the task's settings with the speed rules off; the default run: as is
-    literal, default = seen
+    literal, default, warm_settings = seen
+    assert warm_settings == default
+    # the warm run: the goal's x moved by +5 %, from the default run's plan
+    (task0, none0), (task1, none1), (moved, start) = warm
+    assert none0 is None and none1 is None and start.source == 'default'
+    assert moved.goal_qpos[0] == pytest.approx(1.05 * task1.goal_qpos[0])
     assert doc['literal_settings'] == bench_solve.LITERAL
     for name, value in bench_solve.LITERAL.items():
         assert getattr(literal, name) == value != getattr(default, name)
@@ -67,6 +73,12 @@ def test_bench_solve_rejects_an_unknown_run(tmp_path, capsys):
     assert cli.main(['bench-solve', '--tasks', 'x.yaml', '--json', str(tmp_path / 'b.json'),
                      '--runs', 'literal,fast']) == 2
     assert 'unknown run(s) fast' in capsys.readouterr().err
+
+
+def test_bench_solve_refuses_a_warm_run_without_the_default_run(tmp_path, capsys):
+    assert cli.main(['bench-solve', '--tasks', 'x.yaml', '--json', str(tmp_path / 'b.json'),
+                     '--runs', 'literal,warm']) == 2
+    assert 'add default' in capsys.readouterr().err
 
 
 def test_the_literal_settings_turn_every_speed_rule_off():

@@ -3,11 +3,13 @@
 Each task is solved twice in the same process: ``literal``, with the settings that were the
 defaults before the speed rules (:data:`LITERAL`: Algorithm 1 with its numerical floor and clamp,
 then the refinement once it converged), and ``default``, with today's defaults. Both read the
-task file's own ``solver:`` overrides. ``warm`` (a solve warm-started from the ``default`` plan
-with the goal's x moved by +5 %) is ``null`` until the planner's plan cache exists; the file's
-``notes`` say so. Then, unless ``--no-preload``, the cold and warm preload of each robot of the
-tasks (``pipeline.preload``), each in a fresh process: cold with an empty temporary JAX cache
-(``CISCVX_CACHE_DIR``), warm a second process on the cache the first one filled.
+task file's own ``solver:`` overrides. A third run, ``warm``: the task with the goal's x moved
+by +5 % (:func:`warm_task`), solved with the default settings from the ``default`` run's plan
+(``warm_start.WarmStart``, as the planner's plan cache would start it); ``null`` when it was not
+run (``--runs``) or the goal's x is free. Then, unless ``--no-preload``, the cold and warm
+preload of each robot of the tasks (``pipeline.preload``), each in a fresh process: cold with
+an empty temporary JAX cache (``CISCVX_CACHE_DIR``), warm a second process on the cache the
+first one filled.
 
 The JSON (other tools read it; the keys are a contract)::
 
@@ -34,8 +36,12 @@ import tempfile
 #: ``main`` before issue 17's rules): one entry per speed rule that is on by default.
 LITERAL = {'refine_after_stable': 0, 'homotopy_settle_px': 0.0}
 
-WARM_NOTE = ('runs.warm is null: the warm start from an earlier plan (issue 17, point 4: the '
-             "planner's plan cache, solve --warm-start) does not exist yet")
+#: the warm run's goal: x moved by this fraction of itself
+WARM_GOAL_SHIFT = 0.05
+WARM_NOTE = ("runs.warm: the task with the goal's x moved by +5 %, solved with the default "
+             "settings warm-started from the default run's plan (ciscvx_core.warm_start, as "
+             "the planner's plan cache does); null when not run or the goal's x is free")
+RUN_NAMES = ('literal', 'default', 'warm')
 PRELOAD_NOTE = ('preload: seconds of pipeline.preload(robot) (every kernel of a solve, flat '
                 'and sinusoid terrain, the default settings) in a fresh process; cold_s with an '
                 'empty temporary JAX cache (CISCVX_CACHE_DIR), warm_s in a second fresh process '
@@ -50,8 +56,9 @@ def add_arguments(p):
     p.add_argument('--tasks', required=True,
                    help='comma-separated task files, e.g. config/monopod_reduced.yaml,...')
     p.add_argument('--json', required=True, help='the JSON file to write')
-    p.add_argument('--runs', default='literal,default',
-                   help='which solves to run per task (default: literal,default)')
+    p.add_argument('--runs', default='literal,default,warm',
+                   help='which solves to run per task (default: literal,default,warm; warm '
+                   'needs default)')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a setting of the default run (experiments; repeatable)')
     p.add_argument('--no-preload', action='store_true', help='skip the preload measurement')
@@ -68,6 +75,20 @@ def run_record(result):
                 compile_time_s=float(result.compile_time_s),
                 torque_cost=float(result.torque_cost),
                 verification=result.verification.as_dict())
+
+
+def warm_task(task, model, shift=WARM_GOAL_SHIFT):
+    """``task`` with its goal's x (the root x slide, ``qpos[root_qposadr[0]]``) moved by
+    ``shift`` of itself; None when that coordinate is free (NaN)."""
+    import dataclasses
+
+    import numpy as np
+    goal = np.array(task.goal_qpos, dtype=float)
+    i = int(model.root_qposadr[0])
+    if np.isnan(goal[i]):
+        return None
+    goal[i] *= 1.0 + shift
+    return dataclasses.replace(task, goal_qpos=goal, name=f'{task.name}+{shift:.0%}x')
 
 
 def ratios(literal, default):
@@ -104,11 +125,16 @@ def run(args):
     from .solve_command import parse_overrides
     from .tasks import load_task_file
     names = [r.strip() for r in args.runs.split(',') if r.strip()]
-    unknown = sorted(set(names) - {'literal', 'default'})
+    unknown = sorted(set(names) - set(RUN_NAMES))
     if unknown:
-        print(f'bench-solve: unknown run(s) {", ".join(unknown)} (literal, default)',
+        print(f'bench-solve: unknown run(s) {", ".join(unknown)} ({", ".join(RUN_NAMES)})',
               file=sys.stderr)
         return 2
+    if 'warm' in names and 'default' not in names:
+        print('bench-solve: the warm run starts from the default run\'s plan: add default',
+              file=sys.stderr)
+        return 2
+    names = [n for n in RUN_NAMES if n in names]        # warm after default
     overrides = parse_overrides(args.set)
     tasks, robots = [], []
     notes = [WARM_NOTE] + ([] if args.no_preload else [PRELOAD_NOTE])
@@ -121,9 +147,19 @@ def run(args):
             robots.append(model.name)
         runs = {'literal': None, 'default': None, 'warm': None}
         print(f'bench-solve: {path}', flush=True)
+        plans = {}
         for name in names:
             s = settings.replace(**(LITERAL if name == 'literal' else overrides))
-            result = solve(task, s, model=model)
+            if name == 'warm':
+                from ..warm_start import WarmStart
+                moved = warm_task(task, model)
+                if moved is None:
+                    continue
+                result = solve(moved, s, model=model,
+                               warm_start=WarmStart('default', plans['default']))
+            else:
+                result = solve(task, s, model=model)
+            plans[name] = result.plan
             runs[name] = run_record(result)
             print(_summary_line(name, runs[name]), flush=True)
             if args.out:

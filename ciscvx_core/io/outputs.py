@@ -88,7 +88,7 @@ def history_rows(result):
 def summary_dict(result):
     """The content of ``summary.json`` of a ``pipeline.SolveResult``; ``profile`` (iterations
     and seconds per phase, Algorithm 1's updates) and ``history`` (one record per iteration)
-    come from ``scp.profile``."""
+    come from ``scp.profile``; ``warm_start`` names the plan it started from (``naive``: none)."""
     return dict(status=str(result.status), message=result.message, valid=result.valid,
                 robot=result.model.name, iterations=result.iterations,
                 solve_time_s=result.solve_time_s, compile_time_s=result.compile_time_s,
@@ -102,6 +102,7 @@ def summary_dict(result):
                             else {k: v for k, v in dataclasses.asdict(result.refinement).items()
                                   if k != 'abandoned'}),
                 settings=result.settings.as_dict(),
+                warm_start=str(getattr(result, 'warm_start', 'naive')),
                 profile=None if result.profile is None else result.profile.as_dict(),
                 history=history_rows(result))
 

@@ -44,6 +44,10 @@ def add_arguments(p):
                    help='override a solver setting, e.g. --set nodes=11 (repeatable)')
     p.add_argument('--no-figures', action='store_true', help='skip the HTML figures')
     p.add_argument('--quiet', action='store_true', help='no per-iteration lines')
+    p.add_argument('--warm-start', default='', metavar='DIR',
+                   help="start from an earlier plan: DIR's solution.npz (an earlier solve's "
+                   'output folder), or, when DIR is a plan library (index.json of batch), its '
+                   'valid plan nearest to the task (ciscvx_core.warm_start)')
 
 
 def parse_overrides(items):
@@ -65,11 +69,17 @@ def run(args):
         task, settings, model = load_task_file(args.task, robot_model)
         settings = settings.replace(**parse_overrides(args.set))
         check_discretization(model, task, settings)     # with the --set values too
+        warm = None
+        if getattr(args, 'warm_start', ''):
+            from ..warm_start import warm_start_from_dir
+            warm = warm_start_from_dir(args.warm_start, task, settings.nodes)
     except (TaskError, ValueError) as exc:
         print(f'solve: {exc}', file=sys.stderr)
         return 2
     print(f'solve: {model.name} on {task.terrain.kind} terrain, N = {settings.nodes}, '
           f'{settings.substeps} substeps, horizon [{task.t_min}, {task.t_max}] s')
+    if warm is not None:
+        print(f'solve: warm start from {warm.source} (distance {warm.distance:.4g})')
     if not args.quiet:
         print(ITERATION_HEADER)
     tracker = PhaseTracker(settings.delta_min)
@@ -82,7 +92,9 @@ def run(args):
             print(line)
         print(format_iteration(rec), flush=True)
 
-    result = solve(task, settings, model=model, callback=callback)
+    result = solve(task, settings, model=model, callback=callback, warm_start=warm)
+    if warm is not None and result.warm_start != warm.source:
+        print(f'solve: the plan of {warm.source} has another node count: started naive')
     paths = write_outputs(result, args.out, figures=not args.no_figures)
     v = result.verification
     print(f'status: {result.status} ({result.message})')

@@ -187,6 +187,7 @@ def plan_to_msg(result, request_id, *, stamp=None, frame_id='', preempted=False)
     s.final_time_s = _f(result.final_time_s)
     s.nodes = int(result.settings.nodes)
     s.substeps = int(result.settings.substeps)
+    s.warm_start = str(getattr(result, 'warm_start', 'naive'))
     v, ver = msg.verification, result.verification.as_dict()
     v.passed = bool(ver.get('passed', False))
     for name in ('max_shooting_defect', 'max_joint_drift', 'max_penetration',

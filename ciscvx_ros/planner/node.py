@@ -143,6 +143,7 @@ class PlannerNode(Node):
         self.preloaded = {}                  # (robot, terrain kind) -> seconds, preloaded
         self.preload_failed = {}             # (robot, terrain kind) -> why it failed
         self._preload()
+        self.plan_cache = self._plan_cache()  # warm starts (ciscvx_core.warm_start)
 
         group = ReentrantCallbackGroup()
         self._plan_pub = self.create_publisher(Plan, '~/plan', qos.PLAN)
@@ -198,6 +199,16 @@ class PlannerNode(Node):
         params.declare(self, 'record_bag', '', 'write every published plan, joint trajectory '
                        'and marker array to a rosbag2 (MCAP) bag in this folder (empty = off)',
                        read_only=True)
+        from ciscvx_core.warm_start import DEFAULT_RADIUS, DEFAULT_SIZE
+        params.declare(self, 'plan_cache_size', DEFAULT_SIZE, 'valid plans kept to warm-start '
+                       'later goals from (least recently used out; 0 = off)', lo=0, hi=100000)
+        params.declare(self, 'warm_start_radius', DEFAULT_RADIUS, 'largest scaled distance '
+                       '(start and goal states, ~m; ciscvx_core.warm_start.task_distance) of '
+                       'a cached plan a goal starts from; farther: a naive start', lo=0.0,
+                       hi=1e6)
+        params.declare(self, 'plan_library', '', 'a gait library directory (index.json of '
+                       'ciscvx_core batch) whose valid plans join the warm-start cache at start '
+                       '(empty = none)', read_only=True)
         params.declare_solver_parameters(self)
 
     def _check_static(self):
@@ -239,6 +250,13 @@ class PlannerNode(Node):
         if settings is not None:
             with self._lock:
                 self._base_settings = settings
+        if hasattr(self, 'plan_cache') and ('plan_cache_size' in new
+                                            or 'warm_start_radius' in new):
+            try:
+                self.plan_cache.configure(new.get('plan_cache_size'),
+                                          new.get('warm_start_radius'))
+            except (ValueError, TypeError) as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
         if hasattr(self, 'scheduler'):
             try:
                 self.scheduler.configure(new.get('goal_policy'), new.get('queue_size'))
@@ -267,6 +285,26 @@ class PlannerNode(Node):
                     continue
                 self.preloaded[(robot, kind)] = spent
                 self.get_logger().info(f'preloaded {robot} on {kind} terrain in {spent:.1f} s')
+
+    def _plan_cache(self):
+        """The warm-start cache (``plan_cache_size``, ``warm_start_radius``), with the valid
+        plans of ``plan_library`` when set; a library that cannot be read is logged as an error
+        and the node serves without it."""
+        from ciscvx_core.warm_start import PlanCache
+        cache = PlanCache(self._param('plan_cache_size'), self._param('warm_start_radius'))
+        library = self._param('plan_library')
+        if library:
+            try:
+                added, skipped = cache.load_library(library)
+            except ValueError as exc:
+                self.get_logger().error(f'plan_library: {log_text(str(exc), 300)}')
+                return cache
+            self.get_logger().info(f'plan_library: {added} valid plans of '
+                                   f'{log_text(library, 200)} loaded for warm starts')
+            for gid, why in skipped:
+                self.get_logger().warning(f'plan_library: goal {log_text(gid, 80)} skipped: '
+                                          f'{log_text(why, 200)}')
+        return cache
 
     def _preload_summary(self):
         """What the ready line says about the preload: what was loaded and what failed."""
@@ -388,8 +426,13 @@ class PlannerNode(Node):
                 log.debug(f'{job.label}: feedback failed: {log_text(repr(exc), 300)}')
 
         t0 = time.perf_counter()
+        warm = self.plan_cache.warm_start(job.task, nodes=job.settings.nodes)
+        if warm is not None:
+            log.info(f'{job.label}: warm start from {log_text(warm.source)} (distance '
+                     f'{warm.distance:.3g})')
         result = solve(job.task, job.settings, model=job.model, callback=feedback,
-                       should_stop=job.should_stop)
+                       should_stop=job.should_stop, warm_start=warm)
+        self.plan_cache.add_result(job.request_id, result)
         plan = convert.plan_to_msg(result, job.request_id, stamp=self.get_clock().now().to_msg(),
                                    frame_id=self._param('frame_id'), preempted=job.preempted)
         job.published = True
@@ -398,11 +441,15 @@ class PlannerNode(Node):
         self._traj_pub.publish(plan.joint_trajectory)
         self._publish_extras(plan, result.plan)
         code = plan.error_code.value
-        (log.info if code == ErrorCode.NONE else log.warning)(
-            f'{job.label}: {result.status} after {result.iterations} iterations, '
-            f'{result.solve_time_s:.2f} s (compile {result.compile_time_s:.1f} s), final time '
-            f'{result.final_time_s:.3f} s, valid {plan.valid}: '
-            f'{log_text(plan.message, convert.MESSAGE_LIMIT)}')
+        line = (f'{job.label}: {result.status} after {result.iterations} iterations, '
+                f'{result.solve_time_s:.2f} s (compile {result.compile_time_s:.1f} s), final '
+                f'time {result.final_time_s:.3f} s, valid {plan.valid}: '
+                f'{log_text(plan.message, convert.MESSAGE_LIMIT)}')
+        # one call site per severity: rclpy refuses another severity from the same line
+        if code == ErrorCode.NONE:
+            log.info(line)
+        else:
+            log.warning(line)
         self._write_outputs(job, result)      # before the answer: it names files that exist
         return PlanTrajectory.Result(error_code=ErrorCode(value=code), error_msg=plan.message,
                                      planning_time_s=time.perf_counter() - t0, plan=plan)

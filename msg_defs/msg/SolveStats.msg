@@ -9,3 +9,4 @@ float64 cost                # final objective value (cumulative squared joint to
 float64 final_time_s
 uint32 nodes
 uint32 substeps
+string warm_start           # the request_id of the earlier plan the solve started from, or "naive"
