@@ -185,10 +185,15 @@ class PlanCache:
         return self.add(source, result.plan)
 
     def nearest(self, task, radius=None, nodes=None):
-        """``(entry, distance)`` of the entry of ``task``'s robot and terrain kind nearest to
-        it (:func:`task_distance`; with ``nodes``, only plans of that many nodes, the ones whose
+        """The :class:`CacheEntry` of ``task``'s robot and terrain kind nearest to it
+        (:func:`task_distance`; with ``nodes``, only plans of that many nodes, the ones whose
         iterate a solve can start from), or None when none is within ``radius`` (default: the
         cache's). A cached entry found becomes the most recently used."""
+        found = self.match(task, radius, nodes)
+        return None if found is None else found[0]
+
+    def match(self, task, radius=None, nodes=None):
+        """``(entry, distance)`` of :meth:`nearest`, or None."""
         radius = self.radius if radius is None else float(radius)
         with self._lock:
             candidates = list(self._entries.values()) + list(self._library.values())
@@ -207,7 +212,7 @@ class PlanCache:
 
     def warm_start(self, task, radius=None, nodes=None):
         """The :class:`WarmStart` of :meth:`nearest`, or None."""
-        found = self.nearest(task, radius, nodes)
+        found = self.match(task, radius, nodes)
         return None if found is None else WarmStart.of_entry(*found)
 
     def load_library(self, directory):
@@ -266,7 +271,7 @@ def warm_start_from_dir(directory, task=None, nodes=None):
         cache = PlanCache(size=0, radius=float('inf'))
         cache.load_library(directory)
         found = None if task is None else (
-            (nodes is not None and cache.nearest(task, nodes=nodes)) or cache.nearest(task))
+            (nodes is not None and cache.match(task, nodes=nodes)) or cache.match(task))
         if found is None:
             raise ValueError(f'plan library {directory} has no valid plan of this robot and '
                              f'terrain kind')

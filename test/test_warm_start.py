@@ -51,11 +51,12 @@ def test_cache_picks_the_plan_whose_goal_is_nearest():
     cache = ws.PlanCache(size=8, radius=0.2)
     for x in (0.2, 0.4, 0.6):
         cache.add(f'x{x}', _plan(x))
-    entry, d = cache.nearest(_task(0.45))
+    entry, d = cache.match(_task(0.45))
     assert entry.source == 'x0.4' and d == pytest.approx(0.05)
-    assert cache.nearest(_task(0.21))[0].source == 'x0.2'
-    assert cache.nearest(_task(0.9)) is None                  # 0.3 away: beyond the radius
-    assert cache.nearest(_task(0.9), radius=0.5)[0].source == 'x0.6'
+    assert cache.nearest(_task(0.45)) is entry
+    assert cache.nearest(_task(0.21)).source == 'x0.2'
+    assert cache.nearest(_task(0.9)) is None                   # 0.3 away: beyond the radius
+    assert cache.nearest(_task(0.9), radius=0.5).source == 'x0.6'
     warm = cache.warm_start(_task(0.58))
     assert warm.source == 'x0.6' and warm.how == 'iterate-tail'
 
@@ -65,11 +66,11 @@ def test_cache_ignores_another_robot_terrain_kind_or_node_count():
     cache.add('biped', _plan(0.2, robot='biped'))
     cache.add('wavy', _plan(0.2, kind='sinusoid'))
     cache.add('n5', _plan(0.2, nodes=5))
-    assert cache.nearest(_task(0.2))[0].source == 'n5'         # the one flat monopod plan
+    assert cache.nearest(_task(0.2)).source == 'n5'         # the one flat monopod plan
     assert cache.nearest(_task(0.2), nodes=8) is None          # ... has 5 nodes
-    assert cache.nearest(_task(0.2), nodes=5)[0].source == 'n5'
-    assert cache.nearest(_task(0.2, kind='sinusoid'))[0].source == 'wavy'
-    assert cache.nearest(_task(0.2, robot='biped'))[0].source == 'biped'
+    assert cache.nearest(_task(0.2), nodes=5).source == 'n5'
+    assert cache.nearest(_task(0.2, kind='sinusoid')).source == 'wavy'
+    assert cache.nearest(_task(0.2, robot='biped')).source == 'biped'
     assert cache.nearest(_task(0.2, robot='half_cheetah')) is None
     assert ws.task_distance(_task(0.2), ws.CacheEntry.of_plan('b', _plan(0.2, 'biped'))) \
         == math.inf
@@ -82,7 +83,7 @@ def test_cache_size_zero_keeps_nothing_and_lru_evicts_the_least_recently_used():
     cache = ws.PlanCache(size=2, radius=1.0)
     cache.add('a', _plan(0.2))
     cache.add('b', _plan(0.4))
-    assert cache.nearest(_task(0.2))[0].source == 'a'         # a is now the most recent
+    assert cache.nearest(_task(0.2)).source == 'a'         # a is now the most recent
     cache.add('c', _plan(0.6))
     assert [e.source for e in cache.entries()] == ['a', 'c']  # b went out
     cache.configure(size=1)
@@ -173,8 +174,8 @@ def test_library_loads_its_valid_plans_and_picks_the_nearest(solved, library):
     cache = ws.PlanCache(size=0, radius=0.05)              # library plans serve with size 0
     added, skipped = cache.load_library(str(library))
     assert added == 2 and skipped == [] and len(cache) == 2
-    assert cache.nearest(_moved(solved.task, 0.205))[0].source == 'x0.20'
-    assert cache.nearest(_moved(solved.task, 0.225))[0].source == 'x0.23'
+    assert cache.nearest(_moved(solved.task, 0.205)).source == 'x0.20'
+    assert cache.nearest(_moved(solved.task, 0.225)).source == 'x0.23'
     assert cache.nearest(_moved(solved.task, 0.30)) is None     # 0.07 from 0.23
     with pytest.raises(ValueError, match='index.json'):
         ws.PlanCache().load_library(str(library / 'goals'))
