@@ -17,7 +17,7 @@ SOURCES := $(shell find ciscvx_core ciscvx_ros config launch -type f \( -name '*
 IFACES := $(shell find msg_defs -type f 2>/dev/null)
 TF2_MSGS := $(shell find third_party/tf2_msgs -type f 2>/dev/null)
 
-.PHONY: setup test lint demo clean bench bench-solve
+.PHONY: setup test lint demo clean bench bench-solve library
 
 setup: $(VENV)/.stamp-install
 
@@ -91,6 +91,15 @@ BENCH_SOLVE_TASKS ?= config/monopod_reduced.yaml,config/monopod_flat.yaml,config
 bench-solve: setup
 	@mkdir -p out
 	$(PY) -m ciscvx_core bench-solve --tasks $(BENCH_SOLVE_TASKS) --json out/bench_solve.json
+
+# A gait library (issue 21): the goals of a grid file solved on Ray's local cluster (one worker
+# per core; LIBRARY_ARGS=--address ADDR for a running cluster), into out/library/ (index.json,
+# goals/<id>/, library.html). A rerun skips the goals already done.
+LIBRARY_GRID ?= config/library_monopod.yaml
+LIBRARY_OUT ?= out/library
+LIBRARY_ARGS ?=
+library: setup
+	$(PY) -m ciscvx_core batch --grid $(LIBRARY_GRID) --out $(LIBRARY_OUT) $(LIBRARY_ARGS)
 
 lint: setup
 	$(PY) -m flake8 ciscvx_core ciscvx_ros test benchmarks launch setup.py

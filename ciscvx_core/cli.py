@@ -14,6 +14,9 @@ import importlib
 import sys
 
 COMMANDS = {
+    'batch': ('ciscvx_core.batch.command',
+              'solve a grid of goals on Ray (a gait library): index.json, solutions, '
+              'library.html'),
     'bench-solve': ('ciscvx_core.io.bench_solve',
                     'solve task files with the literal and the default settings and write the '
                     'iterations, times, torque and verification of each as JSON'),
