@@ -15,6 +15,7 @@ same ids):
    not keep as they were; must be 0) and the goals solved twice (in flight at the kill, so
    started again by the rerun, plus any done goal solved again).
 
+``--full-grid K`` then adds one batch of the whole grid file with ``K`` workers (``full_grid``).
 The load average (``os.getloadavg``) is sampled every 5 s during each run: the machine is
 shared, so the workers-2 figure is only as good as the cores that were free.
 ``library_vs_naive`` (iterations from a library warm start against the naive start) is null:
@@ -164,6 +165,29 @@ def kill_test(grid, work, workers, n_goals):
                 load=[first['load'], second['load']])
 
 
+def full_grid(args):
+    """One batch of every goal of the grid file, added to ``args.json`` as ``full_grid``."""
+    with open(args.json) as f:
+        result = json.load(f)
+    work = os.path.abspath(os.path.join(args.work, 'full'))
+    if os.path.exists(work):
+        import shutil
+        shutil.rmtree(work)
+    os.makedirs(work)
+    grid = os.path.abspath(args.grid)
+    run = run_driver(grid, os.path.join(work, 'library'), args.full_grid,
+                     os.path.join(work, 'batch.log'))
+    full = throughput(run, args.full_grid)
+    full.update(grid=args.grid, uptime_after=uptime())
+    result['full_grid'] = full
+    print(json.dumps(full), flush=True)
+    with open(args.json, 'w') as f:
+        json.dump(result, f, indent=2)
+        f.write('\n')
+    print(f'wrote {args.json}')
+    return 0
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument('--grid', default='config/library_monopod.yaml')
@@ -172,7 +196,12 @@ def main(argv=None):
     p.add_argument('--json', default='benchmarks/results/library.json')
     p.add_argument('--work', default='out/bench_library')
     p.add_argument('--skip-kill', action='store_true')
+    p.add_argument('--full-grid', type=int, default=None, metavar='WORKERS',
+                   help='only one batch of the whole grid file with WORKERS workers, added as '
+                        '"full_grid" to the --json file the runs above wrote')
     args = p.parse_args(argv)
+    if args.full_grid:
+        return full_grid(args)
     work = os.path.abspath(args.work)
     if os.path.exists(work):
         import shutil

@@ -229,6 +229,15 @@ def ratio_on_default(key):
     return value
 
 
+def library_rows(d):
+    """``library.json``: one row per ``--workers`` run, with its goals per hour against the
+    one-worker run and the grid's goals."""
+    one = d['runs']['workers_1']['goals_per_hour']
+    return [(f"`--workers {r['workers']}`", dict(r, ratio=r['goals_per_hour'] / one,
+                                                 grid_goals=d['goals']))
+            for _, r in sorted(d['runs'].items())]
+
+
 def signed_percent(v):
     return '–' if v is None else f'{100.0 * v:+.1f} %'
 
@@ -459,6 +468,40 @@ TABLES = {
             Column('preload, cold JAX cache [s]', 'cold_s', fixed(1)),
             Column('preload, warm JAX cache [s]', 'warm_s', fixed(1)),
         )),
+    # docs/library.md and README.md: gait-library batches on Ray (benchmarks/bench_library.py)
+    'library': Table(
+        rows=(('', 'library.json'),), label='run', expand=library_rows,
+        command='python -m benchmarks.bench_library',
+        columns=(
+            Column('goals', 'goals', integer),
+            Column('valid', 'valid', integer),
+            Column('driver wall [s]', 'wall_s', fixed(0)),
+            Column('goals per hour', 'goals_per_hour', fixed(1)),
+            Column('vs 1 worker', 'ratio', fixed(2)),
+            Column('compile per worker [s]', 'compile_s_per_worker_mean', fixed(1)),
+            Column('load avg (mean / max)', lambda d: (
+                f"{d['load']['mean']:.1f} / {d['load']['max']:.1f}")),
+        ),
+        note=('Goals per hour: goals over the driver\'s wall time (Ray start, worker start '
+              'and compile included); compile: `compile_time_s` of each worker\'s first goal; '
+              'load: the 1-minute load average of the shared 2-core machine during the run.')),
+    'library_kill': Table(
+        rows=(('`--workers 2`', 'library.json'),), label='kill test',
+        command='python -m benchmarks.bench_library',
+        columns=(
+            Column('goals', 'kill.goals', integer),
+            Column('SIGTERM after rows', 'kill.kill_after_rows', integer),
+            Column('driver exit code', 'kill.driver_exit_code', integer),
+            Column('exit after SIGTERM [s]', 'kill.driver_exit_after_sigterm_s', fixed(1)),
+            Column('rows at the kill', 'kill.done_at_kill', integer),
+            Column('in flight, dropped', 'kill.in_flight_dropped', integer),
+            Column('rerun solved', 'kill.rerun_solved', integer),
+            Column('done goals lost', 'kill.done_goals_lost', integer),
+            Column('goals solved twice', 'kill.solved_twice', integer),
+        ),
+        note=('Done goals lost: rows written before the kill that the rerun did not keep as '
+              'they were; solved twice: goals in flight at the kill (started again by the '
+              'rerun) and done goals solved again.')),
     # benchmarks/README.md: our SCP iteration against the CVXPY baseline (keys of bench.py's
     # --json output, as documented in benchmarks/README.md)
     'bench': Table(

@@ -116,6 +116,15 @@ def test_cli_batch_with_a_bad_grid_exits_2_before_starting_ray(tmp_path, capsys)
     assert not (tmp_path / 'lib').exists()
 
 
+def test_a_second_driver_on_the_same_library_folder_is_refused(tmp_path):
+    from ciscvx_core.batch.index import LibraryError
+    from ciscvx_core.batch.runner import library_lock, run_batch
+    with library_lock(str(tmp_path)):
+        with pytest.raises(LibraryError, match='another batch is writing'):
+            run_batch(grid({'solver.seed': [0]}), str(tmp_path), progress=False)
+    assert not (tmp_path / 'index.json').exists()
+
+
 # ------------------------------------------------------------------------------------------
 # a tiny batch on Ray's local cluster
 # ------------------------------------------------------------------------------------------

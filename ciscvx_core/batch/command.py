@@ -2,8 +2,10 @@
 
 Writes ``DIR/index.json`` (a row per finished goal, rewritten atomically after each),
 ``DIR/goals/<id>/`` (``summary.json``, ``solution.npz``, figures) and ``DIR/library.html``.
-A rerun skips the goals that have a row. Exit code 0 when every goal of the grid has a valid
-row, 1 when some failed, 2 for a bad grid, 128 + the signal number when stopped by a signal.
+A rerun skips the goals that have a row. Exit code 0 when every goal of the grid has a row
+(valid or failed: a failed goal is a result of the library, counted in the last lines), 2 for
+a grid file or library folder it cannot use, 128 + the signal number when stopped by a
+signal.
 """
 import sys
 
@@ -52,4 +54,7 @@ def run(args):
         return 128 + int(s['stopped'])
     from .index import read_index
     rows = {r['id']: r for r in read_index(args.out)['goals']}
-    return 0 if all(rows.get(g.id, {}).get('valid') for g in grid.goals) else 1
+    valid = sum(1 for g in grid.goals if rows.get(g.id, {}).get('valid'))
+    print(f'batch: the library has {valid} valid goal(s) of {len(grid.goals)}; failed: '
+          f'{len(grid.goals) - valid}')
+    return 0

@@ -52,9 +52,16 @@ def read_index(out_dir):
     return index
 
 
+def _umask():
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path, data):
     """Write bytes ``data`` to ``path`` through a temporary file in the same folder, fsync'd
-    and renamed over ``path`` (a reader sees the old or the new file, never a part)."""
+    and renamed over ``path`` (a reader sees the old or the new file, never a part); the file
+    gets the umask's permissions (not ``mkstemp``'s 0600)."""
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', dir=folder)
     try:
@@ -62,6 +69,7 @@ def atomic_write(path, data):
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -92,6 +100,7 @@ def write_goal_files(out_dir, goal_id, files):
     os.makedirs(os.path.dirname(final), exist_ok=True)
     tmp = tempfile.mkdtemp(prefix='.' + goal_id + '.', dir=os.path.dirname(final))
     try:
+        os.chmod(tmp, 0o777 & ~_umask())
         for name, data in files.items():
             with open(os.path.join(tmp, name), 'wb') as f:
                 f.write(data)

@@ -17,6 +17,8 @@ A goal that fails is a row: its ``status`` is the solve's :class:`~ciscvx_core.o
 or ``internal_error`` for an exception in the solve or a worker that died twice on it (Ray
 restarts a dead actor and retries its call once: ``max_restarts``, ``max_task_retries``).
 """
+import contextlib
+import fcntl
 import os
 import signal
 import socket
@@ -26,12 +28,13 @@ import time
 import traceback
 
 from ..outcome import Outcome
-from .index import LibraryIndex, write_goal_files
+from .index import ROW_KEYS, LibraryError, LibraryIndex, write_goal_files
 
 #: Ray's settings of each worker actor: restarted whenever it dies, each call retried once.
 ACTOR_OPTIONS = dict(num_cpus=1, max_restarts=-1, max_task_retries=1)
 #: The figures' plotly.js, one copy in the library folder (goal figures sit two levels below).
 PLOTLY_JS = 'plotly.min.js'
+LOCK_NAME = '.lock'   # held by the driver writing the folder
 WAIT_S = 0.5          # how often the driver looks at its stop flag while goals run
 
 
@@ -150,13 +153,10 @@ class StopFlag:
 def _row(goal, solved, index_dir_rel, files):
     """The index row of ``goal`` from the worker's ``solved['row']`` and the names of the files
     written to ``index_dir_rel``."""
-    row = {'id': goal.id, 'params': dict(goal.params)}
-    row.update(solved)
     has = (lambda name: os.path.join(index_dir_rel, name) if name in files else None)
-    row.update(summary=has('summary.json'), solution=has('solution.npz'),
-               figure=has('gait.html'))
-    row.setdefault('worker_goal', None)
-    return row
+    row = dict(solved, id=goal.id, params=dict(goal.params), summary=has('summary.json'),
+               solution=has('solution.npz'), figure=has('gait.html'))
+    return {key: row.get(key) for key in ROW_KEYS}
 
 
 def _line(row, done, total):
@@ -188,12 +188,36 @@ def run_batch(grid, out_dir, *, workers=None, address=None, figures=True, retry_
     ``ray_init``: extra keyword arguments of ``ray.init``. Ray is shut down at the end when
     this call started it.
     """
-    import ray
-    from tqdm import tqdm
-    from .page import write_page
     stream = stream or sys.stderr
     t_start = time.perf_counter()
     os.makedirs(out_dir, exist_ok=True)
+    with library_lock(out_dir):
+        return _run_locked(grid, out_dir, workers, address, figures, retry_failed, ray_init,
+                           progress, stream, t_start)
+
+
+@contextlib.contextmanager
+def library_lock(out_dir):
+    """An exclusive lock on library folder ``out_dir`` (``DIR/.lock``, ``fcntl.flock``) for
+    the length of a ``with`` block; :class:`~.index.LibraryError` when another driver holds
+    it."""
+    with open(os.path.join(out_dir, LOCK_NAME), 'a') as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise LibraryError(f'another batch is writing {out_dir} (it holds '
+                               f'{os.path.join(out_dir, LOCK_NAME)})') from None
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def _run_locked(grid, out_dir, workers, address, figures, retry_failed, ray_init, progress,
+                stream, t_start):
+    import ray
+    from tqdm import tqdm
+    from .page import write_page
     order = {g.id: g.index for g in grid.goals}
     index = LibraryIndex(out_dir, grid=grid.describe(), order=order)
     todo = [g for g in grid.goals if not index.finished(g.id)
@@ -255,13 +279,14 @@ def run_batch(grid, out_dir, *, workers=None, address=None, figures=True, retry_
                     index.add(row)
                     summary['solved'] += 1
                     summary['valid' if row['valid'] else 'failed'] += 1
-                    bar.update(1)
                     rows = [r for r in index.rows.values() if r['id'] in order]
                     failed = sum(1 for r in rows if not r.get('valid'))
                     bar.set_postfix_str(f'done {len(rows) - failed}, failed {failed}, '
-                                        f'remaining {len(queue) + len(in_flight)}')
+                                        f'remaining {len(queue) + len(in_flight)}',
+                                        refresh=False)
+                    bar.update(1)
                     (bar.write if progress else _print(stream))(
-                        _line(row, bar.n, len(grid.goals)))
+                        _line(row, skipped + summary['solved'], len(grid.goals)))
                     if queue and not stop:
                         submit(slot)
             summary['stopped'] = stop.signum
