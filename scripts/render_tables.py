@@ -230,12 +230,16 @@ def ratio_on_default(key):
 
 
 def library_rows(d):
-    """``library.json``: one row per ``--workers`` run, with its goals per hour against the
-    one-worker run and the grid's goals."""
+    """``library.json``: one row per ``--workers`` run on its goals (goals per hour against
+    the one-worker run), then the whole grid's run (``full_grid``) when there is one."""
     one = d['runs']['workers_1']['goals_per_hour']
-    return [(f"`--workers {r['workers']}`", dict(r, ratio=r['goals_per_hour'] / one,
-                                                 grid_goals=d['goals']))
-            for _, r in sorted(d['runs'].items())]
+    values = ', '.join(f'{v:g}' for v in d['values'])
+    rows = [(f"`--workers {r['workers']}`, `{d['key']}` {values}",
+             dict(r, ratio=r['goals_per_hour'] / one)) for _, r in sorted(d['runs'].items())]
+    full = d.get('full_grid')
+    if full:
+        rows.append((f"`--workers {full['workers']}`, the whole grid", dict(full, ratio=None)))
+    return rows
 
 
 def signed_percent(v):
@@ -471,13 +475,14 @@ TABLES = {
     # docs/library.md and README.md: gait-library batches on Ray (benchmarks/bench_library.py)
     'library': Table(
         rows=(('', 'library.json'),), label='run', expand=library_rows,
-        command='python -m benchmarks.bench_library',
+        command=('python -m benchmarks.bench_library --every 3; '
+                 'python -m benchmarks.bench_library --full-grid 2'),
         columns=(
             Column('goals', 'goals', integer),
             Column('valid', 'valid', integer),
             Column('driver wall [s]', 'wall_s', fixed(0)),
             Column('goals per hour', 'goals_per_hour', fixed(1)),
-            Column('vs 1 worker', 'ratio', fixed(2)),
+            Column('vs 1 worker', 'ratio', optional(fixed(2))),
             Column('compile per worker [s]', 'compile_s_per_worker_mean', fixed(1)),
             Column('load avg (mean / max)', lambda d: (
                 f"{d['load']['mean']:.1f} / {d['load']['max']:.1f}")),
@@ -487,7 +492,7 @@ TABLES = {
               'load: the 1-minute load average of the shared 2-core machine during the run.')),
     'library_kill': Table(
         rows=(('`--workers 2`', 'library.json'),), label='kill test',
-        command='python -m benchmarks.bench_library',
+        command='python -m benchmarks.bench_library --every 3',
         columns=(
             Column('goals', 'kill.goals', integer),
             Column('SIGTERM after rows', 'kill.kill_after_rows', integer),

@@ -603,7 +603,8 @@ def test_generated_task_mappings_end_valid_or_with_a_task_code():
 # the shipped tasks and the docs
 # ------------------------------------------------------------------------------------------------
 TASK_FILES = sorted(p for p in glob.glob(os.path.join(REPO, 'config', '*.yaml'))
-                    if os.path.basename(p) not in ('planner.yaml', 'tracker.yaml'))
+                    if os.path.basename(p) not in ('planner.yaml', 'tracker.yaml')
+                    and not os.path.basename(p).startswith('library_'))   # grid files
 
 
 @pytest.mark.parametrize('path', TASK_FILES, ids=os.path.basename)
