@@ -178,7 +178,8 @@ def full_grid(args):
     run = run_driver(grid, os.path.join(work, 'library'), args.full_grid,
                      os.path.join(work, 'batch.log'))
     full = throughput(run, args.full_grid)
-    full.update(grid=args.grid, uptime_after=uptime())
+    full.update(grid=args.grid, uptime_after=uptime(),
+                values=[list(r['params'].values())[0] for r in run['rows']])
     result['full_grid'] = full
     print(json.dumps(full), flush=True)
     with open(args.json, 'w') as f:
