@@ -29,7 +29,7 @@ figures alone (settings, counts, lost, answer-time percentiles and ``p99_answer_
 RSS at start/end/max), the file whose numbers the docs show (``benchmarks/results/soak.json``).
 Traffic stays on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a private ROS_DOMAIN_ID).
 Every loop is bounded by the deadline and ``--max-goals``; after the deadline the soak waits at
-most ``--answer-timeout`` for the last answers.
+most ``--answer-timeout`` for the last answers (action results and topic goals' Plans).
 """
 import argparse
 import json
@@ -247,6 +247,10 @@ class Tally:
                 self.codes[name] = self.codes.get(name, 0) + 1
             if not ok and len(self.failures) < 50:
                 self.failures.append(f'{kind}: {why}'[:300])
+
+    def topic_unanswered(self):
+        with self.lock:
+            return sum(1 for n in self.topic_ids.values() if n == 0)
 
     def on_plan(self, plan):
         rid = plan.request_id[:64]
@@ -629,7 +633,10 @@ def main(argv=None):
             if drain_until is None:
                 drain_until = now + args.answer_timeout + 5.0
                 t_sending = now - t_ready
-            if sender.outstanding() == 0 or now > drain_until:
+            # topic goals queue behind the action goals: their Plans may come after the last
+            # action result
+            if ((sender.outstanding() == 0 and tally.topic_unanswered() == 0)
+                    or now > drain_until):
                 break
         if now >= next_sample:
             try:
