@@ -18,8 +18,11 @@ same ids):
 ``--full-grid K`` then adds one batch of the whole grid file with ``K`` workers (``full_grid``).
 The load average (``os.getloadavg``) is sampled every 5 s during each run: the machine is
 shared, so the workers-2 figure is only as good as the cores that were free.
-``library_vs_naive`` (iterations from a library warm start against the naive start) is null:
-it needs the warm start of issue 21's point 2, measured on its side.
+``--library-vs-naive LIBDIR --between X`` then adds ``library_vs_naive``: the grid's base task
+with its varied key set to ``X`` (a value between two grid points), solved in this process from
+the naive start and warm-started from the nearest valid entry of the library ``LIBDIR``
+(``ciscvx_core.warm_start.warm_start_from_dir``, what ``solve --warm-start LIBDIR`` and the
+planner's ``plan_library`` use): iterations, times, torque and verification of both.
 """
 import argparse
 import json
@@ -189,6 +192,43 @@ def full_grid(args):
     return 0
 
 
+def library_vs_naive(args):
+    """Add ``library_vs_naive`` to ``args.json``: the naive and the library-warm-started solve
+    of the grid's base task with its varied key at ``args.between``."""
+    from ciscvx_core.batch.grid import apply, load_grid
+    from ciscvx_core.io.tasks import task_from_dict
+    from ciscvx_core.pipeline import robot_model, solve
+    from ciscvx_core.warm_start import warm_start_from_dir
+    with open(args.json) as f:
+        result = json.load(f)
+    import copy
+    key = result['key']
+    task_dict = copy.deepcopy(load_grid(args.grid).goals[0].task)   # base + the grid's `set`
+    apply(task_dict, key, float(args.between))
+    task_dict['name'] = f'between-{args.between:g}'
+    task, settings, model = task_from_dict(task_dict, robot_model)
+    warm = warm_start_from_dir(args.library_vs_naive, task, settings.nodes)
+    out = dict(library=os.path.relpath(os.path.abspath(args.library_vs_naive), REPO), key=key,
+               value=float(args.between), warm_start=warm.source, distance=warm.distance,
+               uptime_before=uptime())
+    for name, ws in (('naive', None), ('library', warm)):
+        r = solve(task, settings, model=model, warm_start=ws)
+        out[name] = dict(status=str(r.status), valid=bool(r.valid), iterations=r.iterations,
+                         solve_time_s=r.solve_time_s, compile_time_s=r.compile_time_s,
+                         torque_cost=r.torque_cost, warm_start=r.warm_start,
+                         verification_passed=bool(r.verification.passed))
+        print(name, json.dumps(out[name]), flush=True)
+    out['ratio_iterations'] = out['library']['iterations'] / max(out['naive']['iterations'], 1)
+    out['uptime_after'] = uptime()
+    result['library_vs_naive'] = out
+    result['notes'] = [n for n in result.get('notes', []) if 'library_vs_naive is null' not in n]
+    with open(args.json, 'w') as f:
+        json.dump(result, f, indent=2)
+        f.write('\n')
+    print(f'wrote {args.json}')
+    return 0
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument('--grid', default='config/library_monopod.yaml')
@@ -200,7 +240,14 @@ def main(argv=None):
     p.add_argument('--full-grid', type=int, default=None, metavar='WORKERS',
                    help='only one batch of the whole grid file with WORKERS workers, added as '
                         '"full_grid" to the --json file the runs above wrote')
+    p.add_argument('--library-vs-naive', default=None, metavar='LIBDIR',
+                   help='only the naive and the library-warm-started solve of the goal at '
+                        '--between, added as "library_vs_naive" to the --json file')
+    p.add_argument('--between', type=float, default=0.75,
+                   help='the varied key\'s value of that goal (default 0.75)')
     args = p.parse_args(argv)
+    if args.library_vs_naive:
+        return library_vs_naive(args)
     if args.full_grid:
         return full_grid(args)
     work = os.path.abspath(args.work)

@@ -386,6 +386,23 @@ TABLES = {
         ),
         missing='The table appears when they are.'),
     # docs/reliability.md: the soak runs, one per result_timeout_s (the default's is soak.json)
+    # README.md: the soak at the default result_timeout_s, in one row
+    'soak_summary': Table(
+        rows=(('10 goals/s, 3 clients, bursts of 100, oversized goals', 'soak.json'),),
+        label='soak (`goal_policy` queue)',
+        command=('python scripts/soak.py --result-timeout 60 --json '
+                 'benchmarks/results/soak.json'),
+        columns=(
+            Column('traffic [s]', 'traffic_s', fixed(0)),
+            Column('action goals answered / sent', answered_of_sent),
+            Column('lost', 'lost', integer),
+            Column('topic goals answered / sent', topic_answered_of_sent),
+            Column('answer p99 [s]', 'p99_answer_s', fixed(2)),
+            Column('planner RSS start → end [MiB]', lambda d: (
+                f"{d['rss_mib']['start']:.0f} → {d['rss_mib']['end']:.0f}")),
+            Column('crashed', 'crashed', yes_no),
+        ),
+        note='All figures and the other `result_timeout_s`: docs/reliability.md.'),
     'soak': Table(
         rows=(('`result_timeout_s` 30 s', 'soak_result_timeout_30.json'),
               ('60 s (the default)', 'soak.json'),
