@@ -568,6 +568,27 @@ TABLES = {
         note=('Goals per hour: goals over the driver\'s wall time (Ray start, worker start '
               'and compile included); compile: `compile_time_s` of each worker\'s first goal; '
               'load: the 1-minute load average of the shared 2-core machine during the run.')),
+    'library_warm': Table(
+        rows=(('naive', 'library.json'),), label='start', expand=lambda d: [
+            (f'`{name}`', dict(d['library_vs_naive'][name], value=d['library_vs_naive']['value'],
+                               ratio=d['library_vs_naive']['ratio_iterations']
+                               if name == 'library' else None))
+            for name in ('naive', 'library')],
+        command=('python -m benchmarks.bench_library --library-vs-naive out/library '
+                 '--between 0.75'),
+        columns=(
+            Column('goal x [m]', 'value', fixed(2)),
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('iterations / naive', 'ratio', optional(fixed(3))),
+            Column('solve [s]', 'solve_time_s', fixed(1)),
+            Column('torque cost [N²m²s]', 'torque_cost', fixed(1)),
+            Column('started from', 'warm_start', code),
+            Column('verified', 'verification_passed', yes_no),
+        ),
+        note=('`out/library`: the 12-goal library of the `full_grid` run (valid entries '
+              '0.5-1.1 m); the warm start took the entry of 0.8 m (`started from`), 0.05 m '
+              'away.')),
     'library_kill': Table(
         rows=(('`--workers 2`', 'library.json'),), label='kill test',
         command='python -m benchmarks.bench_library --every 3',
