@@ -17,7 +17,7 @@ SOURCES := $(shell find ciscvx_core ciscvx_ros config launch -type f \( -name '*
 IFACES := $(shell find msg_defs -type f 2>/dev/null)
 TF2_MSGS := $(shell find third_party/tf2_msgs -type f 2>/dev/null)
 
-.PHONY: setup test lint demo clean bench bench-solve
+.PHONY: setup test lint demo clean bench bench-solve track-bench
 
 setup: $(VENV)/.stamp-install
 
@@ -91,6 +91,12 @@ BENCH_SOLVE_TASKS ?= config/monopod_reduced.yaml,config/monopod_flat.yaml,config
 bench-solve: setup
 	@mkdir -p out
 	$(PY) -m ciscvx_core bench-solve --tasks $(BENCH_SOLVE_TASKS) --json out/bench_solve.json
+
+# The tracking benchmark (not CI; many minutes): each shipped task solved once (plans kept under
+# out/track_bench/) and tracked in MuJoCo with each controller; see ciscvx_core/control/track_command.py.
+track-bench: setup
+	@mkdir -p out/track_bench
+	$(PY) -m ciscvx_core track-bench --plans out/track_bench --json out/track_bench.json
 
 lint: setup
 	$(PY) -m flake8 ciscvx_core ciscvx_ros test benchmarks launch setup.py

@@ -21,6 +21,12 @@ COMMANDS = {
                        'compare the JAX dynamics with MuJoCo (exit code 0 = pass)'),
     'solve': ('ciscvx_core.io.solve_command',
               'solve a task file with CI-SCvx and write summary.json, solution.npz and figures'),
+    'track': ('ciscvx_core.control.track_command',
+              'replay a solution.npz in MuJoCo with a tracking controller and report the '
+              'tracking errors and torque costs'),
+    'track-bench': ('ciscvx_core.control.track_bench',
+                    'solve or load each shipped task, track it in MuJoCo with each controller '
+                    'and write the rows as JSON'),
 }
 
 

@@ -1,9 +1,11 @@
 # Overrides for the tracker node:  ros2 run ciscvx_ros tracker --ros-args --params-file
 #   <share>/ciscvx_ros/config/tracker.yaml
-# Defaults live in ciscvx_ros/tracker.py; `ros2 param describe /tracker <name>` shows ranges.
+# Defaults live in ciscvx_ros/tracker/node.py; `ros2 param describe /tracker <name>` shows ranges.
 tracker:
   ros__parameters:
-    mode: pd                  # feedforward | pd
+    mode: mpc                 # mpc | tvlqr | feedforward | pd | predictive_sampling
+    mpc_horizon_s: 0.2        # iLQR horizon, s
+    mpc_replan_steps: 2       # physics steps between iLQR solves
     kp: 100.0                 # N m / rad
     kd: 5.0                   # N m s / rad
     real_time_factor: 1.0     # 0 = as fast as possible

@@ -125,11 +125,54 @@ def test_pd_tracks_better_than_feedforward(ros):
     assert ff.mode == 'feedforward' and pd.mode == 'pd'
     assert pd.joint_position_error_max < 0.5 * ff.joint_position_error_max
     assert rig.tracker.replays == 2
-    assert not rig.tracker.set_parameters([Parameter('mode', value='mpc')])[0].successful
+    assert not rig.tracker.set_parameters([Parameter('mode', value='bogus')])[0].successful
+
+
+def test_default_mode_is_mpc_and_the_summary_sets_planned_and_executed_torque_side_by_side(ros):
+    """With no mode given the tracker runs receding-horizon iLQR (``mpc``): it holds the
+    standing pose that the zero feed-forward alone lets buckle; ``tvlqr`` is a mode too."""
+    rig = Rig(ros, mpc_horizon_s=0.1, mpc_replan_steps=4)
+    assert rig.tracker.get_parameter('mode').value == 'mpc'
+    rig.send(standing_plan('mpc', duration=0.2))
+    last = rig.final('mpc', 60.0)
+    assert last.status == TrackingState.STATUS_DONE and last.mode == 'mpc'
+    assert last.root_position_error < 0.03 and last.joint_position_error_max < 0.05
+    assert list(last.contact) == [True]
+    s = rig.tracker.last_summary
+    assert 'torque cost planned 0 / executed' in last.message and s['fell'] is False
+    assert s['planned_torque_cost'] == 0.0 and s['torque_cost'] > 0 and s['gain_time_s'] > 0
+    assert rig.tracker.set_parameters([Parameter('mode', value='tvlqr')])[0].successful
+    rig.send(standing_plan('tvlqr', duration=0.2))
+    last = rig.final('tvlqr', 30.0)
+    assert last.status == TrackingState.STATUS_DONE and last.mode == 'tvlqr'
+    assert last.root_position_error < 0.03 and last.joint_position_error_max < 0.05
+
+
+def test_sinusoid_plan_is_replayed_on_its_terrain(ros):
+    """The standing monopod lifted 2 cm onto the crest of a sinusoid under its foot: replayed on
+    that sinusoid it stays there (on the flat floor it would drop 2 cm)."""
+    import mujoco
+    plan = standing_plan('wavy', duration=0.2)
+    m = mujoco.MjModel.from_xml_path(plan.mjcf_path)
+    d = mujoco.MjData(m)
+    d.qpos[:] = plan.joint_trajectory.points[0].positions
+    mujoco.mj_kinematics(m, d)
+    foot_x = float(d.site('foot').xpos[0])
+    for point in plan.joint_trajectory.points:
+        point.positions[1] += 0.02
+    plan.terrain_json = ('{"kind": "sinusoid", "amplitude": 0.02, "wavelength": %r}'
+                         % (4.0 * foot_x))
+    rig = Rig(ros, mode='pd')
+    rig.send(plan)
+    last = rig.final('wavy')
+    assert last.status == TrackingState.STATUS_DONE, last.message
+    assert list(last.contact) == [True]
+    lifted = plan.joint_trajectory.points[-1].positions[1]
+    assert rig.joints[-1].position[1] == pytest.approx(lifted, abs=0.005)   # on the crest
 
 
 def test_malformed_plans_are_rejected_and_tracker_keeps_working(ros):
-    rig = Rig(ros)
+    rig = Rig(ros, mode='pd')
 
     def bad(request_id, edit):
         p = standing_plan(request_id)
@@ -162,7 +205,7 @@ def test_malformed_plans_are_rejected_and_tracker_keeps_working(ros):
 
 def test_divergence_is_detected(ros, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)     # MuJoCo appends its warning to ./MUJOCO_LOG.TXT
-    rig = Rig(ros)
+    rig = Rig(ros, mode='pd')
     # finite in the message, but beyond what MuJoCo accepts (its mjMAXVAL is 1e10)
     rig.send(standing_plan('wild', qvel0=[0.0, 1e11, 0.0, 0.0]))
     last = rig.final('wild')
@@ -173,7 +216,7 @@ def test_divergence_is_detected(ros, tmp_path, monkeypatch):
 
 
 def test_newer_plan_replaces_the_running_replay(ros):
-    rig = Rig(ros, real_time_factor=1.0)
+    rig = Rig(ros, real_time_factor=1.0, mode='pd')
     rig.send(standing_plan('slow', duration=5.0, n=51))
     assert ros.wait_for(lambda: len(rig.of('slow')) >= 3, 10.0)
     t0 = time.monotonic()
@@ -187,7 +230,7 @@ def test_replays_a_real_plan_from_the_planner(ros):
     from test_planner_node import goal_msg, make_planner
     from ciscvx_interfaces.msg import GoalState
     planner = make_planner(ros)
-    rig = Rig(ros, plan_topic='/planner/plan')
+    rig = Rig(ros, plan_topic='/planner/plan', mode='tvlqr')
     goals = ros.node('goal_publisher').create_publisher(GoalState, '/planner/goal', qos.GOAL)
     assert ros.wait_for(lambda: goals.get_subscription_count() > 0, 10.0)
     goals.publish(goal_msg('planned'))
@@ -201,7 +244,7 @@ def test_replays_a_real_plan_from_the_planner(ros):
 
 
 def test_render_failure_never_kills_the_tracker(ros, tmp_path):
-    rig = Rig(ros, render_dir=str(tmp_path), render_fps=20.0)
+    rig = Rig(ros, render_dir=str(tmp_path), render_fps=20.0, mode='pd')
     rig.send(standing_plan('render'))
     last = rig.final('render')
     assert last.status == TrackingState.STATUS_DONE

@@ -1,7 +1,10 @@
-"""MuJoCo replay of a :class:`~ciscvx_core.plan.Plan` with one of three controllers. ROS-free.
+"""MuJoCo replay of a :class:`~ciscvx_core.plan.Plan` with one of five controllers. ROS-free.
 
 The replay sets the plan's initial state and steps MuJoCo at the model timestep with
 
+* ``mpc`` (the default): model-predictive tracking by receding-horizon iLQR on MuJoCo's own
+  dynamics (:class:`~.ilqr.ILQRTracker`, settings :class:`~.ilqr.MPCConfig`);
+* ``tvlqr``: time-varying LQR on the plan, gains computed once (:class:`~.tvlqr.TVLQRTracker`);
 * ``feedforward``: ``ctrl = ū(t)``, the planned MuJoCo controls;
 * ``pd``: ``ctrl = ū(t) + (kp (q̄ - q) + kd (v̄ - v)) / gear`` on the actuated joints (joint-space
   PD on the planned states, through the actuator gear);
@@ -11,14 +14,21 @@ The replay sets the plan's initial state and steps MuJoCo at the model timestep 
 each clipped to the actuators' ``ctrlrange``. The reference ``(q̄, v̄, ū)`` is :meth:`Plan.at
 <ciscvx_core.plan.Plan.at>` at the simulated time (times relative to the plan's start). A step
 reports divergence (a MuJoCo warning, a non-finite state) as a value, never as an exception.
+
+The model must carry the plan's terrain (:func:`~.terrain.model_for_plan` builds it: a
+sinusoid plan is replayed on that sinusoid); a model whose ground is not the plan's is a
+:class:`ReplayError`, there is no flat-floor fallback. The wall time spent in the controller is
+counted (``control_time_s``; ``gain_time_s`` the part that computes gains or solves).
 """
 import math
 import os
+import time
 
 import mujoco
 import numpy as np
 
-MODES = ('feedforward', 'pd', 'predictive_sampling')
+MODES = ('mpc', 'tvlqr', 'feedforward', 'pd', 'predictive_sampling')
+DEFAULT_MODE = 'mpc'
 _DIVERGENCE_WARNINGS = ('mjWARN_BADQACC', 'mjWARN_BADQPOS', 'mjWARN_BADQVEL', 'mjWARN_BADCTRL')
 
 
@@ -48,9 +58,12 @@ class ReplaySim:
     joints' ``effort`` through the gear). Raises :class:`ReplayError` when the
     plan does not match the MJCF. ``step()`` advances one timestep and returns None, or a string
     when the simulation diverged; :meth:`errors` gives the tracking errors at the current time.
+    ``sampler``: :class:`~.predictive_sampling.SamplerConfig`; ``mpc``: :class:`~.ilqr.MPCConfig`;
+    ``cost``: :class:`~.tvlqr.TrackingCost` of ``mpc`` and ``tvlqr`` (None: the defaults).
     """
 
-    def __init__(self, model, plan, mode='pd', kp=100.0, kd=5.0, sampler=None):
+    def __init__(self, model, plan, mode=DEFAULT_MODE, kp=100.0, kd=5.0, sampler=None, mpc=None,
+                 cost=None):
         if mode not in MODES:
             raise ValueError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
         self.model, self.mode = model, mode
@@ -107,10 +120,24 @@ class ReplaySim:
         self.torque_cost = 0.0
         self.max_errors = dict(root_position=0.0, root_pitch=0.0, joint=0.0)
         self._sq_joint, self._n_joint = 0.0, 0
-        self.ps = self._ps_u = None
+        from .terrain import check_terrain, plan_x_range
+        mismatch = check_terrain(m, plan.terrain, plan_x_range(plan, 0.5))
+        if mismatch:
+            raise ReplayError(mismatch)
+        self.ps = self._ps_u = self.tracker = None
+        self.control_time_s = 0.0
+        t0 = time.perf_counter()
         if mode == 'predictive_sampling':
             from .predictive_sampling import PlanTracker, SamplerConfig
             self.ps = PlanTracker(m, plan, config=sampler or SamplerConfig(frame_skip=5))
+        elif mode == 'mpc':
+            from .ilqr import ILQRTracker
+            self.tracker = ILQRTracker(m, plan, config=mpc, cost=cost)
+        elif mode == 'tvlqr':
+            from .tvlqr import TVLQRTracker
+            self.tracker = TVLQRTracker(m, plan, cost=cost)
+        self.setup_time_s = time.perf_counter() - t0
+        self._solve_time_s = 0.0
 
     # ---------------------------------------------------------------- set-up helpers
     def _root_joints(self):
@@ -146,12 +173,31 @@ class ReplaySim:
                 for w in _DIVERGENCE_WARNINGS}
 
     # ---------------------------------------------------------------- stepping
+    @property
+    def gain_time_s(self):
+        """Wall time spent computing gains, s: TVLQR's one Riccati pass on the plan, or all of
+        MPC's iLQR solves, or predictive sampling's replannings; 0 for feed-forward and PD."""
+        if self.mode == 'tvlqr':
+            return self.tracker.gain_time_s
+        return self._solve_time_s
+
     def control(self):
         """MuJoCo controls (nu,) for the current state (see the module docstring)."""
+        t0 = time.perf_counter()
+        u = self._control()
+        spent = time.perf_counter() - t0
+        self.control_time_s += spent
+        if self.mode in ('mpc', 'predictive_sampling'):
+            self._solve_time_s += spent
+        return u
+
+    def _control(self):
         if self.ps is not None:
             if self._ps_u is None or self.step_index % self.ps.sampler.config.frame_skip == 0:
                 self._ps_u = np.asarray(self.ps.control_from_data(self.data), dtype=float)
             return np.clip(self._ps_u, self.ctrl_lo, self.ctrl_hi)
+        if self.tracker is not None:
+            return np.clip(self.tracker.control(self.data), self.ctrl_lo, self.ctrl_hi)
         q_ref, v_ref, u_ff, _ = self.plan.at(self.data.time)
         u = np.array(u_ff, dtype=float)
         if self.mode == 'pd':
@@ -215,8 +261,9 @@ class ReplaySim:
         """Per plan contact: MuJoCo reports a contact between its body and a world geom."""
         m, d = self.model, self.data
         flags = [False] * len(self.contact_bodies)
-        for g1, g2 in zip(np.asarray(d.contact.geom1[:d.ncon]).tolist(),
-                          np.asarray(d.contact.geom2[:d.ncon]).tolist()):
+        active = np.asarray(d.contact.exclude[:d.ncon]) == 0   # not a contact within the gap
+        for g1, g2 in zip(np.asarray(d.contact.geom1[:d.ncon])[active].tolist(),
+                          np.asarray(d.contact.geom2[:d.ncon])[active].tolist()):
             if g1 in self.world_geoms:
                 other = g2
             elif g2 in self.world_geoms:

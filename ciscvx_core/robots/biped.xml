@@ -6,6 +6,12 @@
   planar (x-z plane), so the y offsets do not enter them. Contact points are the sites
   "foot_left" / "foot_right" at the shin capsule tips (capsule end plus radius).
 
+  MuJoCo's contact: only the foot spheres "foot_left_sphere" / "foot_right_sphere" (radius 5 mm,
+  centred 5 mm above the site along the shin, massless) of the shins touch the ground, so MuJoCo's
+  contact is at the plan's point feet (the shin capsules are drawn but do not collide; see
+  monopod.xml). gap = 2 mm: inactive contacts reported within 2 mm of the ground; solimp
+  "0.99 0.999 0.001" with priority 1, as measured on the monopod (monopod.xml).
+
   Joints (qpos order): rootx, rootz, rooty, hip_left, knee_left, hip_right, knee_right.
   A positive knee angle moves the foot backwards (-x), like a human knee.
 -->
@@ -35,7 +41,10 @@
         <body name="shin_left" pos="0 0 -0.45">
           <joint name="knee_left" type="hinge" axis="0 1 0" range="0 2.4"/>
           <geom name="shin_left" type="capsule" fromto="0 0 0 0 0 -0.45" size="0.035"
-                mass="1.5" rgba="0.9 0.6 0.6 1"/>
+                mass="1.5" rgba="0.9 0.6 0.6 1" contype="0" conaffinity="0"/>
+          <geom name="foot_left_sphere" type="sphere" pos="0 0 -0.48" size="0.005" mass="0"
+                gap="0.002" priority="1" solimp="0.99 0.999 0.001 0.5 2"
+                rgba="0.3 0.3 0.3 1"/>
           <site name="foot_left" pos="0 0 -0.485" size="0.01"/>
         </body>
       </body>
@@ -45,7 +54,10 @@
         <body name="shin_right" pos="0 0 -0.45">
           <joint name="knee_right" type="hinge" axis="0 1 0" range="0 2.4"/>
           <geom name="shin_right" type="capsule" fromto="0 0 0 0 0 -0.45" size="0.035"
-                mass="1.5" rgba="0.9 0.6 0.6 1"/>
+                mass="1.5" rgba="0.9 0.6 0.6 1" contype="0" conaffinity="0"/>
+          <geom name="foot_right_sphere" type="sphere" pos="0 0 -0.48" size="0.005" mass="0"
+                gap="0.002" priority="1" solimp="0.99 0.999 0.001 0.5 2"
+                rgba="0.3 0.3 0.3 1"/>
           <site name="foot_right" pos="0 0 -0.485" size="0.01"/>
         </body>
       </body>

@@ -6,6 +6,18 @@
   lower leg's capsule (capsule end plus its radius), so the site lies on the floor when the leg
   stands vertically on it.
 
+  MuJoCo's contact: only the foot sphere "foot_sphere" (radius 5 mm, centred 5 mm above the site
+  along the leg, massless) of the lower leg touches the ground, so MuJoCo's contact is at the
+  plan's point foot: its lowest point is the site when the leg is vertical and within
+  r (1 - cos tilt) = 0.6 mm of it at a tilt of 0.5 rad (the capsule's end of radius 30 mm was up
+  to 3.7 mm below it). The capsule is drawn but does not collide. gap = 2 mm (margin 0) makes
+  MuJoCo report (inactive) contacts within 2 mm of the ground, which the tracking controller's
+  derivatives use to find contact onsets; the contact force is as with no gap. Contact
+  parameters, chosen by tracking the monopod_reduced plan with the mpc controller (docs/tracking.md):
+  solimp "0.99 0.999 0.001" (priority 1, so the foot's parameters are the contact's) halved the
+  final root error against MuJoCo's default 0.9 0.95; a stiffer solref (0.01) made it worse and
+  impratio 10 (with or without elliptic cones) changed little, so solref stays the default.
+
   Joints (qpos order): rootx, rootz, rooty, knee.  Actuator: knee motor, gear 100, ctrl [-1, 1].
 -->
 <mujoco model="monopod">
@@ -31,7 +43,10 @@
       <body name="lower_leg" pos="0 0 -0.25">
         <joint name="knee" type="hinge" axis="0 1 0" range="-2.5 2.5"/>
         <geom name="lower_leg" type="capsule" fromto="0 0 0 0 0 -0.5" size="0.03" mass="1.5"
-              rgba="0.9 0.6 0.6 1"/>
+              rgba="0.9 0.6 0.6 1" contype="0" conaffinity="0"/>
+        <geom name="foot_sphere" type="sphere" pos="0 0 -0.525" size="0.005" mass="0"
+              gap="0.002" priority="1" solimp="0.99 0.999 0.001 0.5 2"
+              rgba="0.3 0.3 0.3 1"/>
         <site name="foot" pos="0 0 -0.53" size="0.01"/>
       </body>
     </body>

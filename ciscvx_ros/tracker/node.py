@@ -2,13 +2,16 @@
 
 It subscribes to the planner's ``~/plan`` (parameter ``plan_topic``), turns each ``Plan`` message
 into a core :class:`~ciscvx_core.plan.Plan` and replays it with
-:class:`~ciscvx_core.control.ReplaySim` (parameter ``mode``: feed-forward, joint-space PD, or
-predictive sampling). Outputs: ``~/joint_states`` (sensor_msgs/JointState), ``~/tracking``
+:class:`~ciscvx_core.control.ReplaySim` on the plan's terrain
+(:func:`~ciscvx_core.control.terrain.model_for_plan`), parameter ``mode``: ``mpc`` (default,
+receding-horizon iLQR on MuJoCo), ``tvlqr``, feed-forward, joint-space PD, or predictive
+sampling. Outputs: ``~/joint_states`` (sensor_msgs/JointState), ``~/tracking``
 (TrackingState), ``~/markers`` (visualization_msgs/MarkerArray of the simulated robot,
 ``convert.markers.robot_markers``) and the root's transform ``<frame_id>`` -> ``<robot>/root``
 on ``/tf`` (tf2_msgs/TFMessage), at ``publish_rate_hz`` of simulated time; the last
 TrackingState has ``done`` set (STATUS_DONE, or STATUS_DIVERGED / STATUS_REJECTED with the
-reason). With ``record_bag`` every message it publishes is also written to a rosbag2 bag
+reason) and its message puts the planned and the executed torque cost side by side. With
+``record_bag`` every message it publishes is also written to a rosbag2 bag
 (``ciscvx_ros.bag``).
 
 The replay runs on one worker thread, one plan at a time; a newer plan replaces the running one.
@@ -28,6 +31,9 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from ciscvx_core.control import MODES, FrameRecorder, ReplayError, ReplaySim, resolve_mjcf
+from ciscvx_core.control.replay import DEFAULT_MODE
+from ciscvx_core.control.terrain import plan_x_range, replay_model
+from ciscvx_core.control.track_command import fell
 from ciscvx_core.io.paths import safe_name
 
 from .. import bag, convert, params, qos
@@ -43,9 +49,15 @@ class TrackerNode(Node):
         super().__init__(node_name, **kwargs)
         params.declare(self, 'plan_topic', '/planner/plan', 'Plan topic to replay',
                        read_only=True)
-        params.declare(self, 'mode', 'pd', 'feed-forward planned ctrl only, with joint-space '
-                       'PD on the planned states, or predictive-sampling tracking of the plan '
-                       '(MuJoCo rollouts)', choices=MODES)
+        params.declare(self, 'mode', DEFAULT_MODE, 'mpc: receding-horizon iLQR on MuJoCo '
+                       'tracking the plan; tvlqr: time-varying LQR on the plan; feedforward: the '
+                       'planned ctrl only; pd: with joint-space PD on the planned states; '
+                       'predictive_sampling: tracking by MuJoCo rollouts', choices=MODES)
+        params.declare(self, 'mpc_horizon_s', 0.2, 'mpc: iLQR horizon, s', lo=0.004, hi=5.0)
+        params.declare(self, 'mpc_replan_steps', 2, 'mpc: physics steps between iLQR solves',
+                       lo=1, hi=1000)
+        params.declare(self, 'mpc_iterations', 1, 'mpc: iLQR iterations per solve', lo=1,
+                       hi=100)
         params.declare(self, 'ps_samples', 64, 'predictive sampling: rollouts per replanning',
                        lo=1, hi=4096)
         params.declare(self, 'ps_horizon_s', 0.5, 'predictive sampling: horizon, s', lo=0.01,
@@ -124,6 +136,15 @@ class TrackerNode(Node):
                              noise=float(self._param('ps_noise')),
                              frame_skip=int(self._param('ps_frame_skip')))
 
+    def _mpc_config(self):
+        if self._param('mode') != 'mpc':
+            return None
+        from dataclasses import replace
+        from ciscvx_core.control.ilqr import MPCConfig
+        return replace(MPCConfig(), horizon_s=float(self._param('mpc_horizon_s')),
+                       replan_steps=int(self._param('mpc_replan_steps')),
+                       iterations=int(self._param('mpc_iterations')))
+
     def _on_plan(self, plan):
         with self._cond:
             self._pending = plan
@@ -177,7 +198,11 @@ class TrackerNode(Node):
         self.get_logger().error(f'plan {plan.request_id!r} rejected: {reason}')
         self._publish_state(self._state(plan, TrackingState.STATUS_REJECTED, reason, done=True))
 
-    def _model(self, path):
+    def _model(self, path, core_plan):
+        """The MuJoCo model of a plan: its MJCF with its terrain (flat models are cached)."""
+        terrain = core_plan.terrain
+        if terrain is not None and terrain.kind != 'flat':
+            return replay_model(path, terrain, plan_x_range(core_plan))
         if path not in self._models:
             self._models[path] = mujoco.MjModel.from_xml_path(path)
         return self._models[path]
@@ -188,9 +213,11 @@ class TrackerNode(Node):
             return self._reject(plan, f'plan is not valid (status {plan.status_text!r}) and '
                                 'replay_invalid is false')
         try:
-            model = self._model(resolve_mjcf(plan.mjcf_path, plan.robot))
-            sim = ReplaySim(model, convert.plan_from_msg(plan), self._param('mode'),
-                            self._param('kp'), self._param('kd'), sampler=self._sampler_config())
+            core_plan = convert.plan_from_msg(plan)
+            model = self._model(resolve_mjcf(plan.mjcf_path, plan.robot), core_plan)
+            sim = ReplaySim(model, core_plan, self._param('mode'), self._param('kp'),
+                            self._param('kd'), sampler=self._sampler_config(),
+                            mpc=self._mpc_config())
         except (PlanError, ReplayError) as exc:
             return self._reject(plan, str(exc))
         except Exception as exc:   # MJCF that does not load, etc.
@@ -198,10 +225,6 @@ class TrackerNode(Node):
         if sim.duration > float(self._param('max_duration_s')):
             return self._reject(plan, f'plan lasts {sim.duration:.3g} s, more than '
                                 f'max_duration_s = {self._param("max_duration_s")}')
-        terrain = sim.plan.terrain
-        if terrain is not None and terrain.kind != 'flat':
-            log.warning(f'plan {plan.request_id!r} is for terrain {terrain}: the MJCF floor is '
-                        'flat, so the replay does not model it')
         if not plan.valid:
             log.warning(f'replaying plan {plan.request_id!r} that is not valid '
                         f'(status {plan.status_text!r})')
@@ -216,6 +239,7 @@ class TrackerNode(Node):
         if recorder is not None:
             recorder.capture(sim.data, 0)
         status, reason = TrackingState.STATUS_DONE, ''
+        has_fallen = False
         while not sim.done():
             if self._superseded(generation):
                 why = 'shutting down' if self._closing else 'a newer plan arrived'
@@ -228,6 +252,7 @@ class TrackerNode(Node):
             if diverged:
                 status, reason = TrackingState.STATUS_DIVERGED, diverged
                 break
+            has_fallen = has_fallen or fell(sim)
             if recorder is not None:
                 recorder.capture(sim.data, sim.step_index)
             if sim.step_index % every == 0 and not sim.done():
@@ -237,7 +262,7 @@ class TrackerNode(Node):
                 if ahead > 1e-3:
                     time.sleep(ahead)
         video = recorder.finish() if recorder is not None else ''
-        summary = self._summary(plan, sim, status, reason, recorder, video)
+        summary = self._summary(plan, sim, status, reason, recorder, video, has_fallen)
         self.last_summary = summary
         st = self._sample_state(plan, sim, status, summary['text'])
         st.done = True
@@ -262,7 +287,7 @@ class TrackerNode(Node):
                              self._param('render_height'), every, 1.0 / (every * sim.dt),
                              self.get_logger().warning)
 
-    def _summary(self, plan, sim, status, reason, recorder, video):
+    def _summary(self, plan, sim, status, reason, recorder, video, has_fallen=False):
         e = sim.errors()
         final = sim.final_offset()
         s = dict(request_id=plan.request_id, status=status, reason=reason,
@@ -273,6 +298,8 @@ class TrackerNode(Node):
                  max_root_pitch_error=sim.max_errors['root_pitch'],
                  max_joint_error=sim.max_errors['joint'], joint_error_rms=sim.joint_rms_overall(),
                  torque_cost=sim.torque_cost, planned_torque_cost=sim.planned_torque_cost(),
+                 fell=bool(has_fallen), gain_time_s=sim.gain_time_s,
+                 control_time_s=sim.control_time_s,
                  final_offset=final, frames_dir=recorder.out_dir if recorder and recorder.paths
                  else '', frames=len(recorder.paths) if recorder else 0, video=video)
         head = ('replay of %r %s' % (plan.request_id, 'done' if status == TrackingState.STATUS_DONE
@@ -281,8 +308,12 @@ class TrackerNode(Node):
                 f'position error max {s["max_root_position_error"]:.4f} m / final '
                 f'{s["final_root_position_error"]:.4f} m, pitch max '
                 f'{s["max_root_pitch_error"]:.4f} rad, joint rms {s["joint_error_rms"]:.4f} / max '
-                f'{s["max_joint_error"]:.4f} rad, torque cost {s["torque_cost"]:.4g} (planned '
-                f'{s["planned_torque_cost"]:.4g}) N^2 m^2 s, final offset '
+                f'{s["max_joint_error"]:.4f} rad, torque cost planned '
+                f'{s["planned_torque_cost"]:.4g} / executed {s["torque_cost"]:.4g} N^2 m^2 s'
+                + (f' (x{s["torque_cost"] / s["planned_torque_cost"]:.2f})'
+                   if s['planned_torque_cost'] > 0 else '')
+                + (', FELL' if has_fallen else '')
+                + f', controller {s["control_time_s"]:.3f} s, final offset '
                 + ', '.join(f'{k} {v:+.4f}' for k, v in final.items()))
         if s['frames']:
             text += f'; {s["frames"]} frames in {s["frames_dir"]}'
