@@ -4,7 +4,7 @@
 tracker:
   ros__parameters:
     mode: mpc                 # mpc | tvlqr | feedforward | pd | predictive_sampling
-    mpc_horizon_s: 0.2        # iLQR horizon, s
+    mpc_horizon_s: 0.3        # iLQR horizon, s
     mpc_replan_steps: 2       # physics steps between iLQR solves
     kp: 100.0                 # N m / rad
     kd: 5.0                   # N m s / rad

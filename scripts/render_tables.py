@@ -151,6 +151,16 @@ def answer_times(d):
     return f"{a['p50']:.2f} / {d['p99_answer_s']:.2f} / {a['max']:.2f}"
 
 
+def track_rows(d):
+    """One row per task and mode of ``track_bench.json``, labelled by the task file's stem."""
+    return [(f"`{os.path.splitext(os.path.basename(r['task']))[0]}`", r) for r in d['rows']]
+
+
+def track_default_rows(d):
+    """The rows of ``track_bench.json`` of the default mode (``mpc``) only."""
+    return [(label, r) for label, r in track_rows(d) if r['mode'] == 'mpc']
+
+
 BENCH_RUNS = ('literal', 'default', 'warm')
 
 
@@ -458,6 +468,38 @@ TABLES = {
         columns=(
             Column('preload, cold JAX cache [s]', 'cold_s', fixed(1)),
             Column('preload, warm JAX cache [s]', 'warm_s', fixed(1)),
+        )),
+    # docs/tracking.md: each shipped task tracked in MuJoCo with each mode
+    'track_bench': Table(
+        rows=(('', 'track_bench.json'),), label='task', expand=track_rows,
+        command='make track-bench',
+        columns=(
+            Column('mode', 'mode', code),
+            Column('final root error [cm]', 'final_root_error_m', scaled(100, 1)),
+            Column('max root error [cm]', 'max_root_error_m', scaled(100, 1)),
+            Column('final pitch error [rad]', 'final_pitch_error_rad', fixed(3)),
+            Column('joint rms [rad]', 'joint_rms_rad', fixed(3)),
+            Column('torque executed / planned [N²m²s]', lambda d: (
+                f"{d['torque_executed']:.0f} / {d['torque_planned']:.0f}")),
+            Column('ratio', 'torque_ratio', fixed(2)),
+            Column('fell', 'fell', yes_no),
+            Column('gains [s]', 'gain_time_s', fixed(2)),
+            Column('controller ms / 2 ms step', 'control_ms_per_step', fixed(2)),
+            Column('× real time', 'real_time_ratio', fixed(1)),
+        ),
+        note=('`mpc`: receding-horizon iLQR on MuJoCo (the default); `tvlqr`: LQR gains '
+              'on the plan; ratio: executed over planned torque cost; × real time: the '
+              "controller's wall time per simulated second.")),
+    # README.md: the default mode's rows of the same file
+    'track_summary': Table(
+        rows=(('', 'track_bench.json'),), label='task', expand=track_default_rows,
+        command='make track-bench',
+        columns=(
+            Column('final / max root error [cm]', lambda d: (
+                f"{100 * d['final_root_error_m']:.1f} / {100 * d['max_root_error_m']:.1f}")),
+            Column('final pitch error [rad]', 'final_pitch_error_rad', fixed(3)),
+            Column('torque executed / planned', 'torque_ratio', fixed(2)),
+            Column('fell', 'fell', yes_no),
         )),
     # benchmarks/README.md: our SCP iteration against the CVXPY baseline (keys of bench.py's
     # --json output, as documented in benchmarks/README.md)

@@ -1154,7 +1154,7 @@ def unreplayable_plans(draw):
 
 
 def test_tracker_rejects_unreplayable_plans_with_log_and_state(ros, capfd):
-    rig = Rig(ros)
+    rig = Rig(ros, mode='pd')
     counter = [0]
 
     @examples(25)
@@ -1183,7 +1183,7 @@ def test_tracker_rejects_unreplayable_plans_with_log_and_state(ros, capfd):
 
 def test_tracker_detects_divergence(ros, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)     # MuJoCo appends its warnings to ./MUJOCO_LOG.TXT
-    rig = Rig(ros)
+    rig = Rig(ros, mode='pd')    # the sim's own mj_step is poisoned below
     counter = [0]
 
     @examples(6)

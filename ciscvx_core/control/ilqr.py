@@ -42,7 +42,9 @@ class MPCConfig:
     (:func:`.derivatives.trajectory_transitions`); ``mu0``, ``mu_min``,
     ``mu_max``: regularization of ``Q_uu`` (start, floor, ceiling; ×10 on failure, ÷10 on
     success); ``alphas``: line-search step sizes, tried in order; ``feedback``: apply the gains
-    ``K`` between solves (else the solution's controls alone).
+    ``K`` between solves (else the solution's controls alone); ``shrink``: end the horizon at the
+    plan's end (its last state is then the terminal target) rather than past it, where the
+    plan's end values would be held as the reference.
     """
 
     horizon_s: float = 0.3
@@ -56,6 +58,7 @@ class MPCConfig:
     mu_max: float = 1e4
     alphas: tuple = (1.0, 0.5, 0.25, 0.1, 0.03)
     feedback: bool = True
+    shrink: bool = True
 
     def __post_init__(self):
         if not self.horizon_s > 0 or self.replan_steps < 1 or self.iterations < 1 \
@@ -96,15 +99,23 @@ class ILQRTracker:
         self.last_cost = math.nan
 
     # ------------------------------------------------------------------ pieces of one solve
-    def _reference(self, t0):
-        return plan_reference(self.plan, t0 + np.arange(self.T + 1) * self.dt)
+    def _steps(self, t0):
+        """Steps of the horizon from plan time ``t0``: ``T``, or fewer where the plan ends
+        sooner (with ``shrink``), at least 2."""
+        if not self.config.shrink:
+            return self.T
+        left = int(math.ceil((self.plan.duration - t0) / self.dt - 1e-9))
+        return max(2, min(self.T, left))
+
+    def _reference(self, t0, T):
+        return plan_reference(self.plan, t0 + np.arange(T + 1) * self.dt)
 
     def _rollout(self, x0, t0, warm, u_nom, x_nom=None, k_ff=None, K=None, alpha=0.0):
         """Rollout from ``x0`` of the nominal controls, or of the policy
         ``u_nom + α k_ff + K (x − x_nom)``; returns ``(x (T+1, n), u (T, nu), warm (T, nv),
         near (T,))``, ``near``: the steps that start near a contact onset."""
         m, d = self.model, self.scratch
-        T = self.T
+        T = len(u_nom)
         xs = np.empty((T + 1, self.n))
         us = np.empty((T, self.nu))
         warms = np.empty((T, m.nv))
@@ -143,7 +154,7 @@ class ILQRTracker:
     def _backward(self, xs, us, x_ref, u_ref):
         """Feed-forward steps (T, nu) and gains (T, nu, n), or None when ``Q_uu`` is not
         positive definite at the current regularization."""
-        dt, T, nu = self.dt, self.T, self.nu
+        dt, T, nu = self.dt, len(us), self.nu
         ex = xs - x_ref
         gx = dt * self.q_diag * ex              # (T+1, n) running cost gradients
         gu = dt * self.r_diag * (us - u_ref[:-1])
@@ -192,18 +203,19 @@ class ILQRTracker:
         """iLQR from state ``x0`` (n,) at plan time ``t0`` (s); ``warm``: the solver warm start
         (nv,). Updates the solution (``self.u``, ``self.x``, ``self.K``)."""
         cfg = self.config
-        x_ref, u_ref = self._reference(t0)
+        T = self._steps(t0)
+        x_ref, u_ref = self._reference(t0, T)
         if self.u is None:
             u_nom = u_ref[:-1].copy()
             iterations = cfg.first_iterations
         else:
-            shift = int(round((t0 - self.t_solve) / self.dt))
-            u_nom = np.concatenate([self.u[shift:], u_ref[self.T - shift:self.T]])[:self.T] \
-                if shift > 0 else self.u.copy()
+            shift = max(0, int(round((t0 - self.t_solve) / self.dt)))
+            kept = self.u[shift:][:T]
+            u_nom = np.concatenate([kept, u_ref[len(kept):T]])
             iterations = cfg.iterations
         xs, us, warms, near = self._rollout(x0, t0, warm, u_nom)
         cost = self._cost(xs, us, x_ref, u_ref)
-        K = np.zeros((self.T, self.nu, self.n))
+        K = np.zeros((T, self.nu, self.n))
         for _ in range(iterations):
             self.iterations += 1
             self._derivatives(xs, us, warms, near, t0)
@@ -242,7 +254,7 @@ class ILQRTracker:
         t0 = time.perf_counter()
         x = state_of(data)
         j = int(round((data.time - self.t_solve) / self.dt)) if self.u is not None else None
-        if j is None or j >= self.config.replan_steps or j >= self.T:
+        if j is None or j >= self.config.replan_steps or j >= len(self.u):
             self.solve(x, float(data.time), np.array(data.qacc_warmstart))
             j = 0
         u = self.u[j] + self.K[j] @ (x - self.x[j]) if self.config.feedback else self.u[j]

@@ -37,7 +37,7 @@ class TrackingCost:
     qpos: tuple
     qvel: tuple
     torque: tuple
-    terminal: float = 0.05
+    terminal: float = 0.5
 
     def matrices(self, model):
         """``(Q (n, n), R (nu, nu), Q_f (n, n))`` of ``model`` (R on ``ctrl``: ``r_τ g²``)."""

@@ -31,6 +31,7 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from ciscvx_core.control import MODES, FrameRecorder, ReplayError, ReplaySim, resolve_mjcf
+from ciscvx_core.control.ilqr import MPCConfig
 from ciscvx_core.control.replay import DEFAULT_MODE
 from ciscvx_core.control.terrain import plan_x_range, replay_model
 from ciscvx_core.control.track_command import fell
@@ -53,11 +54,13 @@ class TrackerNode(Node):
                        'tracking the plan; tvlqr: time-varying LQR on the plan; feedforward: the '
                        'planned ctrl only; pd: with joint-space PD on the planned states; '
                        'predictive_sampling: tracking by MuJoCo rollouts', choices=MODES)
-        params.declare(self, 'mpc_horizon_s', 0.2, 'mpc: iLQR horizon, s', lo=0.004, hi=5.0)
-        params.declare(self, 'mpc_replan_steps', 2, 'mpc: physics steps between iLQR solves',
-                       lo=1, hi=1000)
-        params.declare(self, 'mpc_iterations', 1, 'mpc: iLQR iterations per solve', lo=1,
-                       hi=100)
+        mpc = MPCConfig()
+        params.declare(self, 'mpc_horizon_s', mpc.horizon_s, 'mpc: iLQR horizon, s', lo=0.004,
+                       hi=5.0)
+        params.declare(self, 'mpc_replan_steps', mpc.replan_steps, 'mpc: physics steps between '
+                       'iLQR solves', lo=1, hi=1000)
+        params.declare(self, 'mpc_iterations', mpc.iterations, 'mpc: iLQR iterations per solve',
+                       lo=1, hi=100)
         params.declare(self, 'ps_samples', 64, 'predictive sampling: rollouts per replanning',
                        lo=1, hi=4096)
         params.declare(self, 'ps_horizon_s', 0.5, 'predictive sampling: horizon, s', lo=0.01,
@@ -140,7 +143,6 @@ class TrackerNode(Node):
         if self._param('mode') != 'mpc':
             return None
         from dataclasses import replace
-        from ciscvx_core.control.ilqr import MPCConfig
         return replace(MPCConfig(), horizon_s=float(self._param('mpc_horizon_s')),
                        replan_steps=int(self._param('mpc_replan_steps')),
                        iterations=int(self._param('mpc_iterations')))
