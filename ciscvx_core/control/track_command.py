@@ -159,7 +159,10 @@ def _bench_plan(task_path, plans_dir):
 
 
 def run_bench(args):
+    from dataclasses import asdict
+    from .ilqr import MPCConfig
     rows = []
+    machine_start = _machine()
     for task_path in args.tasks:
         path, solve_s = _bench_plan(task_path, args.plans)
         plan, model = load_plan(path)
@@ -168,6 +171,7 @@ def run_bench(args):
             print(f'{task_path} {row_text(row)}', flush=True)
             rows.append(dict(task=task_path, **row, plan=path, terrain=plan.terrain.kind
                              if plan.terrain is not None else 'flat', solve_s=solve_s))
-    _write(args.json, dict(rows=rows, machine=_machine()))
+    _write(args.json, dict(rows=rows, machine_start=machine_start, machine=_machine(),
+                           mpc=asdict(MPCConfig())))
     print(f'wrote {args.json}')
     return 0
