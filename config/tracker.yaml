@@ -5,7 +5,7 @@ tracker:
   ros__parameters:
     mode: mpc                 # mpc | tvlqr | feedforward | pd | predictive_sampling
     mpc_horizon_s: 0.3        # iLQR horizon, s
-    mpc_replan_steps: 2       # physics steps between iLQR solves
+    mpc_replan_steps: 4       # physics steps between iLQR solves
     kp: 100.0                 # N m / rad
     kd: 5.0                   # N m s / rad
     real_time_factor: 1.0     # 0 = as fast as possible

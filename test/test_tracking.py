@@ -94,8 +94,9 @@ def reduced_plan():
     return plan, model_for_plan(plan)
 
 
-#: A cheaper MPC for the tests (the benchmark runs the defaults of MPCConfig).
-TEST_MPC = MPCConfig(horizon_s=0.3, replan_steps=4)
+#: A cheaper MPC for the tests, one iLQR iteration per solve (the benchmark runs the defaults
+#: of MPCConfig).
+TEST_MPC = MPCConfig(iterations=1)
 
 
 def test_mpc_tracks_the_reduced_monopod_plan_in_mujoco_to_the_target(reduced_plan):

@@ -48,8 +48,8 @@ class MPCConfig:
     """
 
     horizon_s: float = 0.3
-    replan_steps: int = 2
-    iterations: int = 1
+    replan_steps: int = 4
+    iterations: int = 2
     first_iterations: int = 4
     eps: float = 1e-6
     onset_band: float = 2e-3

@@ -16,6 +16,7 @@ reason) and its message puts the planned and the executed torque cost side by si
 
 The replay runs on one worker thread, one plan at a time; a newer plan replaces the running one.
 """
+import math
 import os
 import threading
 import time
@@ -201,13 +202,23 @@ class TrackerNode(Node):
         self._publish_state(self._state(plan, TrackingState.STATUS_REJECTED, reason, done=True))
 
     def _model(self, path, core_plan):
-        """The MuJoCo model of a plan: its MJCF with its terrain (flat models are cached)."""
+        """The MuJoCo model of a plan: its MJCF with its terrain. Cached per MJCF, terrain and
+        x range (the plan's, widened to multiples of 10 m), the 8 most recent kept."""
         terrain = core_plan.terrain
-        if terrain is not None and terrain.kind != 'flat':
-            return replay_model(path, terrain, plan_x_range(core_plan))
-        if path not in self._models:
-            self._models[path] = mujoco.MjModel.from_xml_path(path)
-        return self._models[path]
+        if terrain is None or terrain.kind == 'flat':
+            key = (path, None)
+        else:
+            lo, hi = plan_x_range(core_plan)
+            key = (path, terrain, 10.0 * math.floor(lo / 10.0), 10.0 * math.ceil(hi / 10.0))
+        model = self._models.pop(key, None)
+        if model is None:
+            model = (mujoco.MjModel.from_xml_path(path) if key[1] is None
+                     else replay_model(path, terrain, key[2:]))
+        self._models[key] = model          # most recent last
+        while len(self._models) > 8:
+            old = self._models.pop(next(iter(self._models)))
+            self._draw.pop(id(old), None)
+        return model
 
     def _replay(self, plan, generation):
         log = self.get_logger()
