@@ -161,6 +161,20 @@ def track_default_rows(d):
     return [(label, r) for label, r in track_rows(d) if r['mode'] == 'mpc']
 
 
+def exploration_track_rows(d):
+    """``track_exploration.json``: one row per replay, labelled by the task file's stem."""
+    return [(f"`{os.path.splitext(os.path.basename(r['task']))[0]}`", r) for r in d['rows']]
+
+
+def changed_settings(d):
+    """The settings a row of ``track_exploration.json`` changed, as ``name value`` text."""
+    def flat(prefix, value):
+        if isinstance(value, dict):
+            return [x for k, v in value.items() for x in flat(f'{prefix}{k}.', v)]
+        return [f'`{prefix[:-1]}` {value}']
+    return ', '.join(flat('', d['changed'])) or '–'
+
+
 BENCH_RUNS = ('literal', 'default', 'warm')
 
 
@@ -490,6 +504,28 @@ TABLES = {
         note=('`mpc`: receding-horizon iLQR on MuJoCo (the default); `tvlqr`: LQR gains '
               'on the plan; ratio: executed over planned torque cost; × real time: the '
               "controller's wall time per simulated second.")),
+    # docs/tracking.md: how the controller's and the contact's settings were chosen
+    'track_exploration': Table(
+        rows=(('', 'track_exploration.json'),), label='task', expand=exploration_track_rows,
+        command=('track_plan replays with one setting changed at a time (see its "how" and '
+                 '"stages")'),
+        columns=(
+            Column('stage', 'stage', code),
+            Column('mode', 'mode', code),
+            Column('changed', changed_settings),
+            Column('final root error [cm]', 'final_root_error_m', scaled(100, 1)),
+            Column('max root error [cm]', 'max_root_error_m', scaled(100, 1)),
+            Column('final pitch error [rad]', 'final_pitch_error_rad', fixed(3)),
+            Column('torque executed / planned', 'torque_ratio', fixed(2)),
+            Column('fell', 'fell', yes_no),
+        ),
+        note=('Stages, each on top of the one before: `capsule` the first version (shin '
+              'capsules as feet, horizon 0.2 s past the plan end, terminal weight 0.05), '
+              '`spheres` the foot spheres, `solimp` the foot solimp and a 0.3 s horizon, '
+              '`shrink` the horizon ending at the plan end, `iterations` iterations per solve '
+              'and steps between solves. `cost.root`, `cost.torque`: factors on the default '
+              'weights; `cost.terminal`: the terminal weight; `solimp`, `solref`, `impratio`, '
+              '`elliptic` in the `spheres` stage: set on every geom of the model.')),
     # README.md: the default mode's rows of the same file
     'track_summary': Table(
         rows=(('', 'track_bench.json'),), label='task', expand=track_default_rows,
