@@ -522,8 +522,9 @@ TABLES = {
         note=('Stages, each on top of the one before: `capsule` the first version (shin '
               'capsules as feet, horizon 0.2 s past the plan end, terminal weight 0.05), '
               '`spheres` the foot spheres, `solimp` the foot solimp and a 0.3 s horizon, '
-              '`shrink` the horizon ending at the plan end, `iterations` iterations per solve '
-              'and steps between solves. `cost.root`, `cost.torque`: factors on the default '
+              '`shrink` the horizon ending at the plan end, `iterations` iterations per solve, '
+              'steps between solves, horizon and root weight (the defaults: 2, 4, 0.3 s and '
+              '`cost.root` 3). `cost.root`, `cost.torque`: factors on the default '
               'weights; `cost.terminal`: the terminal weight; `solimp`, `solref`, `impratio`, '
               '`elliptic` in the `spheres` stage: set on every geom of the model.')),
     # README.md: the default mode's rows of the same file

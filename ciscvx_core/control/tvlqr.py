@@ -48,12 +48,13 @@ class TrackingCost:
 
 
 def default_cost(model):
-    """Root x, z and pitch weighted 100 per m² (rad²), actuated joints 10, the root's velocities
-    1, the joints' 0.1, and torques 1e-4 per (N m)² (10 N m off the plan cost as much as 1 mm of
-    root error held for the same time)."""
+    """Root x, z and pitch weighted 300 per m² (rad²), actuated joints 10, the root's velocities
+    1, the joints' 0.1, and torques 1e-4 per (N m)² (10 N m off the plan cost as much as 5.8 mm
+    of root error held for the same time); the terminal weight 0.5 (``TrackingCost``). Chosen
+    by tracking the shipped plans (docs/tracking.md)."""
     nq, nv, nu = model.nq, model.nv, model.nu
     wq = np.full(nq, 10.0)
-    wq[:min(3, nq)] = 100.0
+    wq[:min(3, nq)] = 300.0
     wv = np.full(nv, 0.1)
     wv[:min(3, nv)] = 1.0
     return TrackingCost(qpos=tuple(wq), qvel=tuple(wv), torque=tuple(np.full(nu, 1e-4)))
