@@ -17,7 +17,7 @@ SOURCES := $(shell find ciscvx_core ciscvx_ros config launch -type f \( -name '*
 IFACES := $(shell find msg_defs -type f 2>/dev/null)
 TF2_MSGS := $(shell find third_party/tf2_msgs -type f 2>/dev/null)
 
-.PHONY: setup test lint demo clean bench bench-solve library
+.PHONY: setup test lint demo clean bench bench-solve library track-bench
 
 setup: $(VENV)/.stamp-install
 
@@ -100,6 +100,12 @@ LIBRARY_OUT ?= out/library
 LIBRARY_ARGS ?=
 library: setup
 	$(PY) -m ciscvx_core batch --grid $(LIBRARY_GRID) --out $(LIBRARY_OUT) $(LIBRARY_ARGS)
+
+# The tracking benchmark (not CI; many minutes): each shipped task solved once (plans kept under
+# out/track_bench/) and tracked in MuJoCo with each controller; see ciscvx_core/control/track_command.py.
+track-bench: setup
+	@mkdir -p out/track_bench
+	$(PY) -m ciscvx_core track-bench --plans out/track_bench --json out/track_bench.json
 
 lint: setup
 	$(PY) -m flake8 ciscvx_core ciscvx_ros test benchmarks launch setup.py

@@ -151,6 +151,30 @@ def answer_times(d):
     return f"{a['p50']:.2f} / {d['p99_answer_s']:.2f} / {a['max']:.2f}"
 
 
+def track_rows(d):
+    """One row per task and mode of ``track_bench.json``, labelled by the task file's stem."""
+    return [(f"`{os.path.splitext(os.path.basename(r['task']))[0]}`", r) for r in d['rows']]
+
+
+def track_default_rows(d):
+    """The rows of ``track_bench.json`` of the default mode (``mpc``) only."""
+    return [(label, r) for label, r in track_rows(d) if r['mode'] == 'mpc']
+
+
+def exploration_track_rows(d):
+    """``track_exploration.json``: one row per replay, labelled by the task file's stem."""
+    return [(f"`{os.path.splitext(os.path.basename(r['task']))[0]}`", r) for r in d['rows']]
+
+
+def changed_settings(d):
+    """The settings a row of ``track_exploration.json`` changed, as ``name value`` text."""
+    def flat(prefix, value):
+        if isinstance(value, dict):
+            return [x for k, v in value.items() for x in flat(f'{prefix}{k}.', v)]
+        return [f'`{prefix[:-1]}` {value}']
+    return ', '.join(flat('', d['changed'])) or '–'
+
+
 BENCH_RUNS = ('literal', 'default', 'warm')
 
 
@@ -606,6 +630,61 @@ TABLES = {
         note=('Done goals lost: rows written before the kill that the rerun did not keep as '
               'they were; solved twice: goals in flight at the kill (started again by the '
               'rerun) and done goals solved again.')),
+    # docs/tracking.md: each shipped task tracked in MuJoCo with each mode
+    'track_bench': Table(
+        rows=(('', 'track_bench.json'),), label='task', expand=track_rows,
+        command='make track-bench',
+        columns=(
+            Column('mode', 'mode', code),
+            Column('final root error [cm]', 'final_root_error_m', scaled(100, 1)),
+            Column('max root error [cm]', 'max_root_error_m', scaled(100, 1)),
+            Column('final pitch error [rad]', 'final_pitch_error_rad', fixed(3)),
+            Column('joint rms [rad]', 'joint_rms_rad', fixed(3)),
+            Column('torque executed / planned [N²m²s]', lambda d: (
+                f"{d['torque_executed']:.0f} / {d['torque_planned']:.0f}")),
+            Column('ratio', 'torque_ratio', fixed(2)),
+            Column('fell', 'fell', yes_no),
+            Column('gains [s]', 'gain_time_s', fixed(2)),
+            Column('controller ms / 2 ms step', 'control_ms_per_step', fixed(2)),
+            Column('× real time', 'real_time_ratio', fixed(1)),
+        ),
+        note=('`mpc`: receding-horizon iLQR on MuJoCo (the default); `tvlqr`: LQR gains '
+              'on the plan; ratio: executed over planned torque cost; × real time: the '
+              "controller's wall time per simulated second.")),
+    # docs/tracking.md: how the controller's and the contact's settings were chosen
+    'track_exploration': Table(
+        rows=(('', 'track_exploration.json'),), label='task', expand=exploration_track_rows,
+        command=('track_plan replays with one setting changed at a time (see its "how" and '
+                 '"stages")'),
+        columns=(
+            Column('stage', 'stage', code),
+            Column('mode', 'mode', code),
+            Column('changed', changed_settings),
+            Column('final root error [cm]', 'final_root_error_m', scaled(100, 1)),
+            Column('max root error [cm]', 'max_root_error_m', scaled(100, 1)),
+            Column('final pitch error [rad]', 'final_pitch_error_rad', fixed(3)),
+            Column('torque executed / planned', 'torque_ratio', fixed(2)),
+            Column('fell', 'fell', yes_no),
+        ),
+        note=('Stages, each on top of the one before: `capsule` the first version (shin '
+              'capsules as feet, horizon 0.2 s past the plan end, terminal weight 0.05), '
+              '`spheres` the foot spheres, `solimp` the foot solimp and a 0.3 s horizon, '
+              '`shrink` the horizon ending at the plan end, `iterations` iterations per solve, '
+              'steps between solves, horizon and root weight (the defaults: 2, 4, 0.3 s and '
+              '`cost.root` 3). `cost.root`, `cost.torque`: factors on the default '
+              'weights; `cost.terminal`: the terminal weight; `solimp`, `solref`, `impratio`, '
+              '`elliptic` in the `spheres` stage: set on every geom of the model.')),
+    # README.md: the default mode's rows of the same file
+    'track_summary': Table(
+        rows=(('', 'track_bench.json'),), label='task', expand=track_default_rows,
+        command='make track-bench',
+        columns=(
+            Column('final / max root error [cm]', lambda d: (
+                f"{100 * d['final_root_error_m']:.1f} / {100 * d['max_root_error_m']:.1f}")),
+            Column('final pitch error [rad]', 'final_pitch_error_rad', fixed(3)),
+            Column('torque executed / planned', 'torque_ratio', fixed(2)),
+            Column('fell', 'fell', yes_no),
+        )),
     # benchmarks/README.md: our SCP iteration against the CVXPY baseline (keys of bench.py's
     # --json output, as documented in benchmarks/README.md)
     'bench': Table(
