@@ -1,7 +1,7 @@
 """``make demo``: planner, tracker and a client node in one process, one goal, one table.
 
     python -m ciscvx_ros.demo [--task config/monopod_reduced.yaml] [--out out/demo]
-                              [--real-time-factor 0] [--tracker-mode pd] [--no-render]
+                              [--real-time-factor 0] [--tracker-mode mpc] [--no-render]
                               [--timeout 900] [--bag DIR]
 
 The planner preloads the task's robot with the task's solver settings, the client sends the task
@@ -23,6 +23,8 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 import threading  # noqa: E402
 import time  # noqa: E402
+
+from ciscvx_core.control.replay import DEFAULT_MODE, MODES  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEFAULT_TASK = os.path.join('config', 'monopod_reduced.yaml')
@@ -73,8 +75,7 @@ def parse_args(argv=None):
     p.add_argument('--out', default=os.path.join('out', 'demo'), help='output folder')
     p.add_argument('--real-time-factor', type=float, default=0.0,
                    help='replay speed (0 = as fast as possible, 1 = real time)')
-    p.add_argument('--tracker-mode', default='pd',
-                   choices=('feedforward', 'pd', 'predictive_sampling'),
+    p.add_argument('--tracker-mode', default=DEFAULT_MODE, choices=MODES,
                    help="the tracker's replay mode, default %(default)s")
     p.add_argument('--no-render', action='store_true', help='do not render the replay')
     p.add_argument('--no-figures', action='store_true', help='do not write the HTML figures')
