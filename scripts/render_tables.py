@@ -197,6 +197,36 @@ def bench_solve_rows(d):
     return rows
 
 
+# issue 17's targets on this 2-core CPU (iterations, seconds of the default solve); the warm
+# repeat's target is 60 iterations for every task
+SPEED_TARGETS = {'monopod_reduced': (200, 5.0), 'monopod_flat': (400, 20.0),
+                 'biped_sinusoid': (300, 60.0), 'half_cheetah_flat': (300, 240.0)}
+WARM_TARGET_ITERATIONS = 60
+
+
+def bench_target_rows(d):
+    """One row per task of ``bench_solve.json`` with a target: the default run's iterations and
+    seconds and the warm repeat's iterations against issue 17's targets."""
+    rows = []
+    for t in d['tasks']:
+        stem = os.path.splitext(os.path.basename(t['task']))[0]
+        if stem not in SPEED_TARGETS:
+            continue
+        it, sec = SPEED_TARGETS[stem]
+        run, warm = t['runs']['default'], t['runs'].get('warm')
+        row = dict(iterations=f"{run['iterations']} (≤ {it}: "
+                              f"{'met' if run['iterations'] <= it else 'missed'})",
+                   seconds=f"{run['solve_time_s']:.1f} (≤ {sec:g}: "
+                           f"{'met' if run['solve_time_s'] <= sec else 'missed'})",
+                   warm='–' if warm is None else (
+                       f"{warm['iterations']} (≤ {WARM_TARGET_ITERATIONS}: "
+                       f"{'met' if warm['iterations'] <= WARM_TARGET_ITERATIONS else 'missed'})"),
+                   verified=run['verification']['passed'] and (
+                       warm is None or warm['verification']['passed']))
+        rows.append((f'`{stem}`', row))
+    return rows
+
+
 def bench_task_rows(d):
     """One row per task of ``bench_solve.json``: its ``literal`` and ``default`` runs side by
     side (``literal.*``, ``default.*``) and its ratios."""
@@ -512,6 +542,18 @@ TABLES = {
             Column('torque vs literal', 'torque_change', signed_percent),
             Column('both verified', 'verified', yes_no),
         )),
+    # README.md: issue 17's targets against the benchmark
+    'bench_targets': Table(
+        rows=(('', 'bench_solve.json'),), label='task', expand=bench_target_rows,
+        command=BENCH_SOLVE_CMD,
+        columns=(
+            Column('default: SCP iterations (target)', 'iterations'),
+            Column('default: solve [s] (target)', 'seconds'),
+            Column('warm repeat, goal x +5 %: iterations (target)', 'warm'),
+            Column('verified', 'verified', yes_no),
+        ),
+        note='Targets of issue 17 for this 2-core CPU; the seconds were measured on a shared '
+             'machine (see benchmarks/results/README.md for its load).'),
     # docs/solver.md: the measurements behind the rules
     'speed_refine_from': Table(
         rows=(('', 'speed_exploration.json'),), label='task', expand=exploration_refine_rows,
