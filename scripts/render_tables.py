@@ -528,7 +528,7 @@ TABLES = {
         note=('`literal`: the defaults before the speed rules (Algorithm 1 to its own '
               'criteria, then the refinement); `default`: the defaults of '
               '`ciscvx_core/config.py`; `warm`: the goal\'s x moved by +5 %, started from the '
-              '`default` plan (a row once the file has it).')),
+              '`default` plan.')),
     # README.md: the same file, one row per task
     'bench_summary': Table(
         rows=(('', 'bench_solve.json'),), label='task', expand=bench_task_rows,
