@@ -22,18 +22,17 @@ def spin_node(make_node, name, threads, args=None):
                 InvalidParameterValueException) as exc:   # bad parameters: say which
             get_logger(name).fatal(f'cannot start: {exc}')
             return 1
-        except Exception:
-            if rclpy.ok():
-                raise
-            # Ctrl-C while the node was being built (the preload can take a minute): rclpy's
-            # signal handler has shut the context down under it; that is a clean exit
-            get_logger(name).info('interrupted while starting; exiting')
-            return 0
         executor = MultiThreadedExecutor(num_threads=threads(node))
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # Ctrl-C while the node or its executor was being built (the preload can take a
+        # minute): rclpy's signal handler shut the context down under it; a clean exit
+        get_logger(name).info('interrupted while starting; exiting')
     finally:
         if node is not None:
             if executor is not None:

@@ -443,6 +443,7 @@ def _run_main(module, *ros_args, ready=None):
             lines.append(line)
             if ready in line:
                 break
+        time.sleep(2.0)                    # the line comes from the constructor: let it spin
         deadline = time.monotonic() + 60.0
         while proc.poll() is None and time.monotonic() < deadline:
             proc.send_signal(signal.SIGINT)
