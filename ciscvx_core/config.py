@@ -247,6 +247,28 @@ _TABLE = (
         ('clamp_delta', bool, True, None, 'true: the shrink gives max(alpha delta, delta_min), '
          "so delta never goes below delta_min and the loop ends by line 2's J criteria; "
          'false: the exact rule of Algorithm 1'),
+        ('prox_growth', float, 1.0, (1.0, 1e3), 'adaptive proximal weight (a trust-region '
+         'ratio test): after a step taken at an unchanged delta whose merit decrease (cost + '
+         'w_ep times the l1 violation of the nonlinear rows) is below prox_ratio_low of the '
+         'decrease the linearization predicted while its J_ep met eps_ep (a cycle that J_ep '
+         "hides), the next subproblems' w_px is multiplied by this, up to prox_max_factor "
+         'w_px; above prox_ratio_high it is divided by it, down to '
+         'w_px; the J_px of the convergence test is scaled by (weight / w_px)^2 (1: w_px '
+         'fixed, the literal rule)'),
+        ('prox_max_factor', float, 100.0, (1.0, 1e6), 'adaptive proximal weight: the largest '
+         'weight, times w_px'),
+        ('prox_ratio_low', float, 0.25, (-1e6, 1.0), 'adaptive proximal weight: actual / '
+         'predicted merit decrease below which the weight grows'),
+        ('prox_ratio_high', float, 0.75, (0.0, 1e6), 'adaptive proximal weight: actual / '
+         'predicted merit decrease above which the weight shrinks back toward w_px'),
+        ('homotopy_backoff', int, 100, (0, 1000000), 'stall back-off of Algorithm 1: when '
+         'J_ep has stayed above eps_ep for this many iterations (since the start or the last '
+         'back-off) and fallen by less than half over them, delta_{j+1} is raised by '
+         'homotopy_backoff_factor (at most delta0): the iterate sits where the linearized '
+         'constraints cannot be met at this delta, and a looser relaxation lets it leave '
+         '(0: off, the literal rule)'),
+        ('homotopy_backoff_factor', float, 10.0, (1.0, 1e6), 'stall back-off: the factor '
+         'delta is raised by'),
         ('homotopy_settle_px', float, 1e-2, (0.0, 1e6), 'J_px below this compares equal in '
          "Algorithm 1's bisect and hold tests, as below homotopy_floor_px: a step that small "
          'is the iterate following a smaller delta, not a stall (0: off, the literal rule)'),

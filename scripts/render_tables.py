@@ -212,6 +212,37 @@ def exploration_rule_rows(d):
     return rows
 
 
+def sweep_rows(d):
+    """``bench_sweep.json``: one row per goal of the sweep, labelled by its base task."""
+    rows = []
+    for r in d['sweep']:
+        stem = os.path.splitext(os.path.basename(r['task']))[0]
+        params = ', '.join(f'{k} {v:g}' for k, v in r['params'].items())
+        rows.append((f'`{stem}`', dict(r, params_text=params)))
+    return rows
+
+
+def sweep_phase_split(d):
+    """``descent + tail + refine`` of a sweep row; '–' for a goal that raised."""
+    return phase_split(d) if d.get('iterations_by_phase') else '–'
+
+
+def sweep_summary_rows(d):
+    """``bench_sweep.json``: one row per base task (the goals converged of those solved),
+    then the whole sweep."""
+    groups = {}
+    for r in d['sweep']:
+        groups.setdefault(os.path.splitext(os.path.basename(r['task']))[0], []).append(r)
+    rows = []
+    for stem, rs in groups.items() if len(groups) > 1 else ():
+        n = sum(r['status'] == 'converged' for r in rs)
+        rows.append((f'`{stem}`', dict(goals=len(rs), converged=n, fraction=n / len(rs))))
+    n = sum(r['status'] == 'converged' for r in d['sweep'])
+    rows.append(('all', dict(goals=len(d['sweep']), converged=n,
+                             fraction=d['converged_fraction'])))
+    return rows
+
+
 def preload_rows(d):
     return [(f'`{robot}`', p) for robot, p in sorted(d['preload'].items())]
 
@@ -451,6 +482,32 @@ TABLES = {
             Column('descent + tail + refine', phase_split),
             Column('torque vs literal', 'torque_change', signed_percent),
             Column('verified', 'verified', yes_no),
+        )),
+    # docs/solver.md: convergence on goals no one tuned for (bench-solve --sweep)
+    'bench_sweep': Table(
+        rows=(('', 'bench_sweep.json'),), label='base task', expand=sweep_rows,
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots ROBOT '
+                 '--sweep-keep --json benchmarks/results/bench_sweep.json'),
+        columns=(
+            Column('goal', 'params_text'),
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('descent + tail + refine', sweep_phase_split),
+            Column('solve [s]', 'solve_time_s', fixed(1)),
+            Column('torque cost [N²m²s]', lambda d: d.get('torque_cost'), optional(fixed(1))),
+            Column('last worst row', lambda d: d.get('worst_row') or None, optional(code)),
+        ),
+        note=('`goal_x`: the goal root x [m]; `seed`: `solver.seed` (the naive start\'s '
+              'sampled contact forces); `amplitude`: the sinusoid\'s [m], the start\'s feet '
+              'moved onto it.')),
+    'bench_sweep_summary': Table(
+        rows=(('', 'bench_sweep.json'),), label='base task', expand=sweep_summary_rows,
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots ROBOT '
+                 '--sweep-keep --json benchmarks/results/bench_sweep.json'),
+        columns=(
+            Column('goals solved', 'goals', integer),
+            Column('converged', 'converged', integer),
+            Column('converged fraction', 'fraction', percent(0)),
         )),
     'bench_preload': Table(
         rows=(('', 'bench_solve.json'),), label='robot', expand=preload_rows,

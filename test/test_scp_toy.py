@@ -212,7 +212,7 @@ class Circle:
 
 
 CIRCLE = ScpSettings(w_px=0.3, w_ep=10.0, fixed_delta=True, eps_px=1e-10, eps_ep=1e-8,
-                     max_iterations=100)
+                     max_iterations=100, prox_growth=1.0)     # w_px fixed: the literal SCP
 
 
 def _run(prob, settings, z0):
@@ -243,6 +243,50 @@ def test_violation_shows_the_cycle_that_J_ep_hides(w_px, converges):
     else:
         assert all(r.J_ep < 1e-8 and r.violation > 0.1 and r.J_px > 0.1 for r in last)
         np.testing.assert_allclose(z[-1], z[-3], atol=1e-6)           # period two
+
+
+def test_the_prox_ratio_test_turns_the_cycle_into_convergence():
+    """The cycle above (w_px too small for the circle's curvature): with the ratio test
+    (``prox_growth``) the weight grows while the linearization does not predict the merit
+    decrease, and the run converges to the optimum, the weight back near w_px at the end."""
+    state, z = _run(Circle(), CIRCLE.replace(prox_growth=2.0), np.array([1.0, 0.0]))
+    assert state.status == Outcome.CONVERGED, state.message
+    np.testing.assert_allclose(z[-1], -np.ones(2) / np.sqrt(2.0), atol=1e-4)
+    weights = [r.w_px for r in state.records]
+    assert weights[0] == 0.3 and max(weights) > 0.3 and max(weights) <= 0.3 * 100
+    assert state.records[-1].w_px * state.records[-1].J_px ** 0.5 < 1e-4
+    # the literal reading: with the weight fixed, every record carries w_px itself
+    literal, _ = _run(Circle(), CIRCLE, np.array([1.0, 0.0]))
+    assert {r.w_px for r in literal.records} == {0.3}
+
+
+def test_prox_weight_grows_on_a_poor_ratio_shrinks_on_a_good_one_and_holds_across_delta():
+    s = ScpSettings(w_px=10.0, w_ep=100.0, prox_growth=2.0, prox_max_factor=4.0)
+    pending = (10.0, 2.0, 0.0, 0.5)     # m(z_{j-1}) = 10; predicted m_lin = 2 + 100 * 0 = 2
+    # actual merit at z_j 9 (ratio 1/8 < 0.25) after a step that claimed the rows: grow,
+    # capped at 4 w_px
+    assert scp.loop.prox_weight(s, 10.0, pending, 9.0, 0.5) == 20.0
+    assert scp.loop.prox_weight(s, 40.0, pending, 9.0, 0.5) == 40.0
+    # the same ratio after a step that left J_ep > eps_ep (m_lin = 1 + 100 * 0.01): kept
+    assert scp.loop.prox_weight(s, 10.0, (10.0, 1.0, 0.01, 0.5), 9.0, 0.5) == 10.0
+    # ratio 1 (> 0.75): back toward w_px, never below it
+    assert scp.loop.prox_weight(s, 40.0, pending, 2.0, 0.5) == 20.0
+    assert scp.loop.prox_weight(s, 10.0, pending, 2.0, 0.5) == 10.0
+    # ratio 0.5: kept; a step across a change of delta: kept; no step yet: w_px
+    assert scp.loop.prox_weight(s, 20.0, pending, 6.0, 0.5) == 20.0
+    assert scp.loop.prox_weight(s, 20.0, pending, 9.0, 0.25) == 20.0
+    assert scp.loop.prox_weight(s, None, None, 9.0, 0.5) == 10.0
+    # no decrease predicted (a settled iterate): back toward w_px
+    assert scp.loop.prox_weight(s, 20.0, (2.0, 2.0, 0.0, 0.5), 2.5, 0.5) == 10.0
+    # prox_growth 1: the weight never moves (the literal rule)
+    assert scp.loop.prox_weight(s.replace(prox_growth=1.0), 10.0, pending, 9.0, 0.5) == 10.0
+
+
+def test_the_convergence_test_reads_j_px_at_the_fixed_weight():
+    s = ScpSettings(w_px=10.0, eps_px=1e-6)
+    assert scp.loop._converged_px(s, 1e-6, 10.0)
+    assert not scp.loop._converged_px(s, 1e-6, 20.0)       # a 2x weight: a 2x shorter step
+    assert scp.loop._converged_px(s, 2.5e-7, 20.0)
 
 
 def test_violations_are_the_slack_the_rows_need_at_the_linearization_point():
@@ -395,3 +439,43 @@ def test_homotopy_settle_px_reads_small_steps_as_settled_and_0_is_the_literal_ru
     assert counts[0]['bisect'] > counts[0]['shrink'] / 2 and counts[1]['bisect'] == 0
     assert settle.converged and settle.iterations < literal.iterations / 3
     np.testing.assert_allclose(settle.z, literal.z, atol=1e-4)
+
+
+class FarToy(Toy):
+    """The toy with one more penalized row, ``a + b + 1 = 0``, that no a, b >= 0 meets:
+    J_ep stays at 1 whatever delta, the stall the back-off rule reads."""
+
+    def __init__(self):
+        super().__init__(extra_groups=(
+            lambda idx: LinearizedEquality('far', 1, 1, (Term(idx[None, :]),)),))
+
+    def linearize(self, z, delta):
+        lin = super().linearize(z, delta)
+        far = GroupData(np.array([[z[0] + z[1] + 1.0]]), {0: np.array([[[1.0, 1.0]]])})
+        return dataclasses.replace(lin, data={**lin.data, 'far': far})
+
+
+def test_stalled_reads_the_last_window_of_j_ep():
+    from ciscvx_core.scp.homotopy import stalled
+    J = [0.0] + [1.0] * 5
+    assert stalled(J, 1e-5, 5) and not stalled(J, 1e-5, 6) and not stalled(J, 1e-5, 0)
+    assert not stalled(J, 1e-5, 5, since=1)                  # the window starts after it
+    assert not stalled([0.0, 1.0, 1.0, 1.0, 0.4], 1e-5, 4)    # more than halved
+    assert not stalled([0.0, 1.0, 1e-6, 1.0, 1.0], 1e-5, 4)   # met eps_ep on the way
+
+
+def test_backoff_raises_delta_after_a_stall_and_never_above_delta0():
+    s = SETTINGS.replace(homotopy_backoff=5, homotopy_backoff_factor=10.0, max_iterations=60,
+                         delta0=0.5)
+    res = scp.solve(FarToy(), np.array([0.5, 0.5]), s)
+    assert res.status == Outcome.MAX_ITERATIONS
+    raised = [r for r in res.history if r.backoff]
+    assert len(raised) >= 2 and raised[0].iteration >= 5
+    for r in raised:       # 10 x what Algorithm 1 gave (>= alpha delta_j), up to delta0
+        assert min(0.5, 10.0 * s.alpha * r.delta) * (1 - 1e-12) <= r.delta_next <= 0.5
+    assert np.all(np.diff([r.iteration for r in raised]) >= 5)
+    assert max(r.delta_next for r in res.history) <= 0.5
+    # homotopy_backoff 0: the literal rule, delta only as Algorithm 1 moves it
+    literal = scp.solve(FarToy(), np.array([0.5, 0.5]), s.replace(homotopy_backoff=0))
+    assert not any(r.backoff for r in literal.history)
+    assert [r.delta for r in literal.history[:5]] == [r.delta for r in res.history[:5]]

@@ -32,7 +32,8 @@ import tempfile
 
 #: The overrides that turn today's defaults back into the literal method (the defaults on
 #: ``main`` before issue 17's rules): one entry per speed rule that is on by default.
-LITERAL = {'refine_after_stable': 0, 'homotopy_settle_px': 0.0}
+LITERAL = {'refine_after_stable': 0, 'homotopy_settle_px': 0.0, 'homotopy_backoff': 0,
+           'prox_growth': 1.0}
 
 WARM_NOTE = ('runs.warm is null: the warm start from an earlier plan (issue 17, point 4: the '
              "planner's plan cache, solve --warm-start) does not exist yet")
@@ -47,9 +48,11 @@ _PRELOAD_SCRIPT = ('import json, sys, time; import ciscvx_core; '
 
 
 def add_arguments(p):
-    p.add_argument('--tasks', required=True,
-                   help='comma-separated task files, e.g. config/monopod_reduced.yaml,...')
+    p.add_argument('--tasks', default='',
+                   help='comma-separated task files, e.g. config/monopod_reduced.yaml,... '
+                   '(required unless --sweep)')
     p.add_argument('--json', required=True, help='the JSON file to write')
+    add_sweep_arguments(p)
     p.add_argument('--runs', default='literal,default',
                    help='which solves to run per task (default: literal,default)')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
@@ -99,6 +102,11 @@ def _summary_line(name, rec):
 
 
 def run(args):
+    if args.sweep:
+        return run_sweep(args)
+    if not args.tasks:
+        print('bench-solve: --tasks is required (or --sweep)', file=sys.stderr)
+        return 2
     from ..pipeline import robot_model, solve
     from .outputs import write_outputs
     from .solve_command import parse_overrides
@@ -157,3 +165,190 @@ def _write(path, doc):
     os.makedirs(folder, exist_ok=True)
     with open(path, 'w') as f:
         json.dump(doc, f, indent=2)
+
+
+# ------------------------------------------------------------------------------------------------
+# --sweep: convergence on goals no one tuned for (issue 17, point 3)
+# ------------------------------------------------------------------------------------------------
+#: robot -> (base task file, ((parameter, values), ...)): the sweep's grid is the product of
+#: the values. ``goal_x``: the goal's root x (m); ``seed``: ``solver.seed`` (the contact forces
+#: and impulses of the naive start); ``amplitude``: the sinusoid's amplitude (m).
+SWEEP_GRID = {
+    'monopod': ('config/monopod_flat.yaml',
+                (('goal_x', (0.3, 0.6, 0.9, 1.2, 1.5)), ('seed', (0, 1, 2, 3, 4)))),
+    'biped': ('config/biped_sinusoid.yaml',
+              (('goal_x', (0.6, 1.0, 1.4)), ('amplitude', (0.03, 0.06)))),
+}
+SWEEP_STATUS_EXCEPTION = 'exception'
+SWEEP_NOTE = ('sweep: each row one solve with the default settings (and --set, if any) of its '
+              'base task file with params applied: goal_x the goal root x, seed solver.seed, '
+              'amplitude the terrain amplitude; converged_fraction = rows converged (verified) '
+              '/ rows')
+
+
+def add_sweep_arguments(p):
+    p.add_argument('--sweep', action='store_true',
+                   help='solve the grid of goals of SWEEP_GRID instead of --tasks, and write '
+                   '{"sweep": [rows], "converged_fraction"} (after every goal)')
+    p.add_argument('--sweep-robots', default=','.join(SWEEP_GRID),
+                   help=f'with --sweep: the robots of the grid to solve (default: '
+                   f'{",".join(SWEEP_GRID)})')
+    p.add_argument('--sweep-only', action='append', default=[], metavar='NAME=VALUE',
+                   help='with --sweep: keep only the goals whose parameter NAME is one of '
+                   'the comma-separated VALUEs (repeatable; e.g. goal_x=1.2,1.5)')
+    p.add_argument('--sweep-keep', action='store_true',
+                   help='with --sweep: keep the rows of an existing --json file that this run '
+                   'does not solve (run the robots separately into one file)')
+
+
+def sweep_grid(robots=None, only=()):
+    """The sweep's goals: a list of ``(task file, params)``, ``params`` an ordered
+    ``{name: value}`` (the product of the axes of :data:`SWEEP_GRID`, robot by robot).
+
+    ``robots``: names of :data:`SWEEP_GRID` (default all; an unknown one raises ValueError);
+    ``only``: ``(name, values)`` pairs; a goal is kept when, for each pair, its parameter
+    ``name`` is one of ``values`` (compared as floats; a single value is a 1-tuple).
+    """
+    import itertools
+    robots = list(SWEEP_GRID) if robots is None else list(robots)
+    unknown = [r for r in robots if r not in SWEEP_GRID]
+    if unknown:
+        raise ValueError(f'unknown sweep robot(s) {", ".join(unknown)} '
+                         f'(known: {", ".join(SWEEP_GRID)})')
+    goals = []
+    for robot in robots:
+        path, axes = SWEEP_GRID[robot]
+        names = [name for name, _ in axes]
+        for values in itertools.product(*(v for _, v in axes)):
+            params = dict(zip(names, values))
+            if all(name in params and float(params[name]) in [float(v) for v in vs]
+                   for name, vs in only):
+                goals.append((path, params))
+    return goals
+
+
+def sweep_task_dict(d, params):
+    """A copy of task mapping ``d`` (a task file's YAML) with the sweep ``params`` applied."""
+    import copy
+    d = copy.deepcopy(d)
+    for name, value in params.items():
+        if name == 'goal_x':
+            d['goal']['qpos'][0] = float(value)
+        elif name == 'seed':
+            d['solver'] = dict(d.get('solver') or {}, seed=int(value))
+        elif name == 'amplitude':
+            d['terrain'] = dict(d.get('terrain') or {}, amplitude=float(value))
+        else:
+            raise ValueError(f'unknown sweep parameter {name!r} (goal_x, seed, amplitude)')
+    suffix = '_'.join(f'{k}{v:g}' for k, v in params.items())
+    d['name'] = f'{d.get("name", "task")}_{suffix}'[:60]
+    return d
+
+
+def start_on_terrain(d, model):
+    """Task mapping ``d`` with its initial ``rootz`` moved (up or down) so that the lowest
+    contact point of the start lies on its terrain: a sweep over the amplitude keeps the
+    base task's standing start, feet on the surface, instead of in the air or below it."""
+    import numpy as np
+    from .. import dynamics as dyn
+    from ..dynamics.terrain import Terrain
+    t = dict(d.get('terrain') or {})
+    if t.get('type', t.get('kind')) != 'sinusoid':
+        return d
+    terrain = Terrain('sinusoid', float(t['amplitude']), float(t['wavelength']))
+    qpos = np.array(d['initial']['qpos'], dtype=float)
+    q, v = dyn.from_mujoco(model, qpos, np.zeros(model.nv_mj))
+    p = np.asarray(dyn.contact_kinematics(model, terrain, q, v).p)
+    gap = np.asarray(dyn.height(terrain, p[:, 0])) - p[:, 1]
+    qpos[model.root_qposadr[1]] += float(np.max(gap))
+    d = dict(d, initial=dict(d['initial'], qpos=[float(x) for x in qpos]))
+    return d
+
+
+def sweep_row(path, params, result):
+    """One row of ``sweep``: the issue's keys (task, params, status, iterations,
+    solve_time_s) and what says why a goal failed (the last iterate's J_ep, δ and worst row)."""
+    last = result.history[-1] if result.history else None
+    return dict(task=path, params=dict(params), status=str(result.status),
+                iterations=int(result.iterations), solve_time_s=float(result.solve_time_s),
+                valid=bool(result.valid),
+                iterations_by_phase=dict(result.profile.iterations_by_phase),
+                torque_cost=float(result.torque_cost),
+                final_time_s=float(result.final_time_s),
+                verification_passed=bool(result.verification.passed),
+                J_ep=float(result.J_ep), delta=float(result.delta),
+                worst_row=last.worst_row if last is not None else '',
+                message=str(result.message)[:400])
+
+
+def exception_row(path, params, exc):
+    """The row of a goal whose solve raised: status ``exception``, the error as message."""
+    return dict(task=path, params=dict(params), status=SWEEP_STATUS_EXCEPTION, iterations=0,
+                solve_time_s=0.0, valid=False,
+                message=f'{type(exc).__name__}: {exc}'[:400])
+
+
+def sweep_doc(rows, notes=()):
+    """``{"sweep": rows, "converged_fraction", "notes"}``."""
+    n = sum(r['status'] == 'converged' for r in rows)
+    return dict(sweep=list(rows), converged_fraction=(n / len(rows)) if rows else None,
+                notes=list(notes))
+
+
+def _task_path(path):
+    """``path`` as given when it exists, else relative to the repository of this package
+    (the grid's files are ``config/...`` of the repository)."""
+    if os.path.exists(path):
+        return path
+    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    return os.path.join(repo, path)
+
+
+def _same_goal(a, b):
+    return a['task'] == b['task'] and a['params'] == b['params']
+
+
+def run_sweep(args):
+    import yaml
+    from ..pipeline import robot_model, solve
+    from .outputs import write_outputs
+    from .solve_command import parse_overrides
+    from .tasks import task_from_dict
+    try:
+        only = [(k, tuple(float(x) for x in v.split(',')))
+                for k, v in (item.split('=', 1) for item in args.sweep_only)]
+        goals = sweep_grid([r.strip() for r in args.sweep_robots.split(',') if r.strip()],
+                           only)
+    except ValueError as exc:
+        print(f'bench-solve --sweep: {exc}', file=sys.stderr)
+        return 2
+    overrides = parse_overrides(args.set)
+    notes = [SWEEP_NOTE] + ([f'with --set {overrides}'] if overrides else [])
+    kept = []
+    if args.sweep_keep and os.path.exists(args.json):
+        with open(args.json) as f:
+            kept = json.load(f).get('sweep', [])
+    kept = [r for r in kept if not any(_same_goal(r, dict(task=p, params=q)) for p, q in goals)]
+    rows = []
+    for path, params in goals:
+        label = ', '.join(f'{k}={v:g}' for k, v in params.items())
+        try:
+            with open(_task_path(path)) as f:
+                d = sweep_task_dict(yaml.safe_load(f), params)
+            if 'amplitude' in params:
+                d = start_on_terrain(d, robot_model(d['robot']))
+            task, settings, model = task_from_dict(d, robot_model)
+            result = solve(task, settings.replace(**overrides), model=model)
+            row = sweep_row(path, params, result)
+            if args.out:
+                write_outputs(result, os.path.join(args.out, d['name']), figures=False)
+        except Exception as exc:          # a goal that raises is a row, not the end of the sweep
+            row = exception_row(path, params, exc)
+        rows.append(row)
+        print(f'bench-solve --sweep: {path} {label}: {row["status"]}, {row["iterations"]} '
+              f'iterations, {row["solve_time_s"]:.1f} s {row.get("worst_row", "")}', flush=True)
+        _write(args.json, sweep_doc(kept + rows, notes))
+    doc = sweep_doc(kept + rows, notes)
+    _write(args.json, doc)
+    print(f'bench-solve --sweep: converged {doc["converged_fraction"]}; wrote {args.json}')
+    return 0

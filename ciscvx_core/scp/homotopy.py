@@ -142,11 +142,28 @@ class HomotopyHistory:
         return (HomotopyHistory(self.J_px + (float(J_px_new),), self.J_ep + (float(J_ep_new),),
                                 self.delta + (up.delta,), self.rules + (up.rule,)), up)
 
+    def with_delta(self, delta: float) -> 'HomotopyHistory':
+        """The same history with delta_j replaced (the stall back-off raising delta_{j+1})."""
+        return HomotopyHistory(self.J_px, self.J_ep, self.delta[:-1] + (float(delta),),
+                               self.rules)
+
     def hold(self, J_px_new: float, J_ep_new: float) -> tuple:
         """Append iterate j + 1 with delta unchanged (a fixed-delta run, no Algorithm 1)."""
         up = DeltaUpdate(self.delta[-1], FIXED, self.j, self.j)
         return (HomotopyHistory(self.J_px + (float(J_px_new),), self.J_ep + (float(J_ep_new),),
                                 self.delta + (up.delta,), self.rules + (up.rule,)), up)
+
+
+def stalled(J_ep, eps_ep: float, window: int, since: int = 0) -> bool:
+    """The stall of the back-off rule (``ScpSettings.homotopy_backoff``) at j = len(J_ep) - 1:
+    the last ``window`` values ``J_ep[j-window+1..j]`` (all after index ``since``, the last
+    back-off or 0) exceed ``eps_ep`` and ``J_ep[j] > J_ep[j-window+1] / 2`` (less than halved
+    over the window). ``window`` 0: never."""
+    j = len(J_ep) - 1
+    if window <= 0 or j - window < since:
+        return False
+    recent = [float(v) for v in J_ep[j - window + 1:]]
+    return min(recent) > eps_ep and recent[-1] > 0.5 * recent[0]
 
 
 def run_scripted(J_sequence, delta0: float, delta_min: float, eps_px: float, eps_ep: float,

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..canonical import ConvexSubproblem, Objective, VariableLayout
 from ..config import ScpSettings
-from .homotopy import HomotopyHistory
+from .homotopy import HomotopyHistory, stalled
 from .result import IterationRecord, ScpResult
 from ..outcome import Outcome
 
@@ -74,6 +74,11 @@ class ScpState:
             reason, and ``status`` is CONVERGED although line 2's criteria do not hold; the
             caller owns the convergence test of that iterate (``pipeline.solve``: the mode-fixed
             refinement's criteria, else :func:`resume`).
+        w_px: the proximal weight of the next subproblem (None: ``settings.w_px``); it moves
+            only with ``prox_growth`` > 1 (:func:`prox_weight`).
+        pending: what the ratio test of the next iteration needs of the last step, ``(merit
+            at z_{j-1}, cost at z_j, J_ep_j, delta_{j-1})``, or None.
+        last_backoff: the iteration of the last stall back-off of delta (0: none yet).
     """
 
     settings: ScpSettings
@@ -90,6 +95,9 @@ class ScpState:
     t_start: float = 0.0
     phase_ms: dict = field(default_factory=lambda: {p: 0.0 for p in PHASES})
     early_stop: str = ''
+    w_px: float = None
+    pending: tuple = None
+    last_backoff: int = 0
 
     @property
     def done(self) -> bool:
@@ -123,6 +131,53 @@ def _nonfinite_groups(lin: Linearization) -> list:
     if not (np.all(np.isfinite(obj.diag)) and np.all(np.isfinite(obj.linear))):
         bad.append('<objective>')
     return bad
+
+
+def prox_weight(settings: ScpSettings, w_px: float, pending, merit_j: float,
+                delta_j: float) -> float:
+    """The proximal weight of the subproblem at z_j: a trust-region ratio test on the step
+    z_{j-1} -> z_j (``prox_growth`` > 1; 1 keeps ``w_px`` fixed, the literal method).
+
+    The merit is ``m(z) = cost(z) + w_ep v(z)``, ``v`` the l1 violation of the nonlinear rows
+    (``violation`` of the records, J_ep's units). The subproblem at z_{j-1} predicted
+    ``m_lin = cost(z_j) + w_ep J_ep_j``; the ratio is ``rho = (m(z_{j-1}) - m(z_j)) /
+    (m(z_{j-1}) - m_lin)``. Below ``prox_ratio_low`` the linearization did not hold over the
+    step: when the step also claimed the linearized rows met (J_ep_j <= eps_ep: the cycle
+    that J_ep hides, the violation at z_j far above J_ep_j), the weight grows by
+    ``prox_growth`` (at most ``prox_max_factor`` w_px); otherwise it is kept. Above
+    ``prox_ratio_high``, or when no decrease was predicted (a settled iterate), it shrinks by
+    it (at least w_px). A step across a change of delta (its rows changed, not only the
+    iterate) keeps the weight.
+
+    Args:
+        w_px: the weight the step z_{j-1} -> z_j was taken with.
+        pending: ``(m(z_{j-1}), cost(z_j), J_ep_j, delta_{j-1})`` or None (no step yet).
+        merit_j: m(z_j) at delta_j; delta_j: the delta of the subproblem at z_j.
+    """
+    s = settings
+    base = float(s.w_px)
+    if s.prox_growth <= 1.0 or pending is None:
+        return base if w_px is None else float(w_px)
+    m_prev, cost_j, J_ep_j, delta_prev = pending
+    if delta_prev != delta_j:
+        return float(w_px)
+    predicted = m_prev - (cost_j + s.w_ep * J_ep_j)
+    actual = m_prev - merit_j
+    if predicted > 1e-9 * (1.0 + abs(m_prev)):
+        rho = actual / predicted
+        if rho < s.prox_ratio_low:
+            if J_ep_j > s.eps_ep:      # the step did not claim the rows: no cycle to damp
+                return float(w_px)
+            return min(w_px * s.prox_growth, base * s.prox_max_factor)
+        if rho <= s.prox_ratio_high:
+            return float(w_px)
+    return max(w_px / s.prox_growth, base)
+
+
+def _converged_px(settings: ScpSettings, J_px: float, w_px: float) -> bool:
+    """Line 2's J_px test, on the step the fixed weight w_px would take: ``J_px (w /
+    w_px)^2 <= eps_px`` (a step with a larger proximal weight is that much shorter)."""
+    return J_px * (w_px / settings.w_px) ** 2 <= settings.eps_px
 
 
 def init(problem: ScpProblem, z0: np.ndarray, settings: ScpSettings = None) -> ScpState:
@@ -197,7 +252,11 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
                        f'non-finite values in {", ".join(bad)}', phase_ms=phase)
     sub = state.subproblem
     diag = _violation(sub, lin)
-    sub.update(state.z, lin.data, lin.objective, s.w_px, s.w_ep)
+    obj = lin.objective
+    z_j = np.asarray(state.z)
+    merit_j = float(0.5 * z_j @ (obj.diag * z_j) + obj.linear @ z_j) + s.w_ep * diag['violation']
+    w_px = prox_weight(s, state.w_px, state.pending, merit_j, delta_j)
+    sub.update(state.z, lin.data, lin.objective, w_px, s.w_ep)
     res = sub.solve()
     t_end = time.perf_counter()
     ms = {'linearize': 1e3 * (t_lin - t0), 'canonicalize': res.timings['canonicalize_ms'],
@@ -218,19 +277,28 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
         return _finish(state, Outcome.NUMERICAL_ERROR,
                        f'subproblem of iteration {j + 1} returned non-finite values',
                        phase_ms=phase)
+    backoff = False
     if s.fixed_delta:
         homotopy, up = state.homotopy.hold(res.J_px, res.J_ep)
-        done = res.J_px <= s.eps_px and res.J_ep <= s.eps_ep
+        done = _converged_px(s, res.J_px, w_px) and res.J_ep <= s.eps_ep
     else:
         homotopy, up = state.homotopy.advance(
             res.J_px, res.J_ep, s.n_stall, s.alpha,
             max(s.homotopy_floor_px, s.homotopy_settle_px), s.homotopy_floor_ep,
             s.delta_min if s.clamp_delta else None)
-        done = homotopy.done(s.eps_px, s.eps_ep, s.delta_min)
+        if stalled(homotopy.J_ep, s.eps_ep, s.homotopy_backoff, state.last_backoff):
+            raised = min(up.delta * s.homotopy_backoff_factor, s.delta0)
+            if raised > up.delta:
+                homotopy = homotopy.with_delta(raised)
+                up = dataclasses.replace(up, delta=raised)
+                backoff = True
+        done = (homotopy.done(s.eps_px, s.eps_ep, s.delta_min)
+                and _converged_px(s, res.J_px, w_px))
     rec = IterationRecord(j + 1, delta_j, res.J_px, res.J_ep, res.cost, status_str, ms, elapsed,
                           delta_next=up.delta, rule=up.rule, M=up.M, objective=res.objective,
                           sub_iterations=res.iterations, inaccurate=res.inaccurate,
-                          linearize_timings=dict(lin.timings), **diag)
+                          linearize_timings=dict(lin.timings), w_px=w_px, backoff=backoff,
+                          **diag)
     z = res.z.copy()
     z.setflags(write=False)
     key = _best_key(res.J_ep, delta_j, j + 1, s.eps_ep)
@@ -238,7 +306,9 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
     if state.best_key is None or key < state.best_key:
         best = dict(best_z=z, best_iteration=j + 1, best_key=key)
     new = dataclasses.replace(state, z=z, homotopy=homotopy, records=state.records + (rec,),
-                              phase_ms=phase, **best)
+                              phase_ms=phase, w_px=w_px,
+                              pending=(merit_j, res.cost, res.J_ep, delta_j),
+                              last_backoff=j + 1 if backoff else state.last_backoff, **best)
     if done:
         at = (f'fixed delta={up.delta:.3g}' if s.fixed_delta
               else f'delta={up.delta:.3g} <= {s.delta_min:g}')

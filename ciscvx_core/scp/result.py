@@ -28,6 +28,10 @@ class IterationRecord:
             J_ep from one iteration to the next means the linearization does not predict the
             rows at the step it takes (e.g. a foot at the kink of a Huber ramp).
         worst_row: where the largest single row violation sits, ``'group[k=.., i=..]'``.
+        w_px: the proximal weight of this subproblem (``ScpSettings.w_px`` unless the
+            ratio test of ``prox_growth`` moved it; NaN when not recorded).
+        backoff: the stall back-off (``homotopy_backoff``) raised delta_next above Algorithm
+            1's ``rule``.
     """
 
     iteration: int
@@ -47,6 +51,8 @@ class IterationRecord:
     linearize_timings: dict = field(default_factory=dict)
     violation: float = float('nan')
     worst_row: str = ''
+    w_px: float = float('nan')
+    backoff: bool = False
 
 
 @dataclass(frozen=True)
