@@ -73,6 +73,7 @@ def test_the_literal_settings_turn_every_speed_rule_off():
     from ciscvx_core.config import SolverSettings
     s = SolverSettings().replace(**bench_solve.LITERAL)
     assert s.refine_after_stable == 0 and s.homotopy_settle_px == 0.0
+    assert s.homotopy_backoff == 0 and s.prox_growth == 1.0
 
 
 # ------------------------------------------------------------------------------------------------
@@ -102,8 +103,8 @@ def test_sweep_grid_is_the_issues_grid():
     assert sorted({p['seed'] for p in mono}) == [0, 1, 2, 3, 4]
     assert sorted({(p['goal_x'], p['amplitude']) for p in biped}) == [
         (x, a) for x in (0.6, 1.0, 1.4) for a in (0.03, 0.06)]
-    assert bench_solve.sweep_grid(['biped']) == [('config/biped_sinusoid.yaml', p)
-                                                  for p in biped]
+    assert bench_solve.sweep_grid(['biped']) == [
+        ('config/biped_sinusoid.yaml', p) for p in biped]
     assert bench_solve.sweep_grid(['monopod'], [('goal_x', (1.2,)), ('seed', (3, 4))]) == [
         ('config/monopod_flat.yaml', {'goal_x': 1.2, 'seed': s}) for s in (3, 4)]
     with pytest.raises(ValueError, match='unknown sweep robot'):
