@@ -243,6 +243,20 @@ def sweep_summary_rows(d):
     return rows
 
 
+def diagnosis_rows(d):
+    """``sweep_diagnosis.json``: one row per investigation solve."""
+    rows = []
+    for r in d['rows']:
+        params = ', '.join(f'{k} {v:g}' for k, v in r['params'].items())
+        refine = r.get('refinement') or {}
+        rows.append((f'`monopod_flat` {params}', dict(
+            r, refine_text=(f"{refine.get('status')}{'' if refine.get('used') else ', not used'}"
+                            if refine else '–'),
+            early_text=', '.join(f"{s['iteration']}: {s['refinement']}"
+                                 for s in r['early_stops']) or '–')))
+    return rows
+
+
 def preload_rows(d):
     return [(f'`{robot}`', p) for robot, p in sorted(d['preload'].items())]
 
@@ -500,6 +514,24 @@ TABLES = {
         note=('`goal_x`: the goal root x [m]; `seed`: `solver.seed` (the naive start\'s '
               'sampled contact forces); `amplitude`: the sinusoid\'s [m], the start\'s feet '
               'moved onto it.')),
+    'sweep_diagnosis': Table(
+        rows=(('', 'sweep_diagnosis.json'),), label='goal', expand=diagnosis_rows,
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
+                 '--sweep-only goal_x=1.2 --sweep-only seed=S --out DIR [--set ...] (see the '
+                 "file's how)"),
+        columns=(
+            Column('settings', 'settings'),
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('descent + tail + refine', phase_split),
+            Column('early stops: refinement', 'early_text'),
+            Column('refinement at the end', 'refine_text'),
+            Column('Algorithm 1 ends in', 'algorithm1_end.mode', code),
+            Column('median J_ep', 'algorithm1_end.median_J_ep', sig(2)),
+            Column('median violation', 'algorithm1_end.median_violation', sig(2)),
+            Column('its worst row', 'algorithm1_end.worst_row', code),
+            Column('verification', 'verification_report', lambda v: v or 'passed'),
+        )),
     'bench_sweep_summary': Table(
         rows=(('', 'bench_sweep.json'),), label='base task', expand=sweep_summary_rows,
         command=('python -m ciscvx_core bench-solve --sweep --sweep-robots ROBOT '

@@ -83,15 +83,18 @@ SWEEP_ROW_KEYS = {'task', 'params', 'status', 'iterations', 'solve_time_s'}
 
 
 def _fake_sweep_result(task, settings, status=Outcome.CONVERGED):
-    rec = SimpleNamespace(worst_row='dynamics[k=0, i=3]')
+    from ciscvx_core.scp import IterationRecord
+    rec = IterationRecord(250, 5e-3, 1e-7, 1e-9, 0.3, 'solved', {}, 12.5, rule='shrink',
+                          violation=1e-8, worst_row='dynamics[k=0, i=3]')
     phases = {name: PhaseProfile(iterations=k)
               for name, k in zip(('descent', 'tail', 'refine'), (200, 0, 50))}
     return SimpleNamespace(
         status=status, valid=status is Outcome.CONVERGED, iterations=250,
         solve_time_s=12.5, torque_cost=400.0, final_time_s=float(task.t_max),
         message=str(status), J_ep=1e-9, delta=5e-3, history=[rec],
-        profile=IterationProfile(phases=phases, updates={}),
-        verification=SimpleNamespace(passed=status is Outcome.CONVERGED))
+        profile=IterationProfile(phases=phases, updates={}), settings=settings,
+        refinement=None,
+        verification=SimpleNamespace(passed=status is Outcome.CONVERGED, report=''))
 
 
 def test_sweep_grid_is_the_issues_grid():
@@ -171,6 +174,7 @@ def test_sweep_writes_rows_after_every_goal_and_the_converged_fraction(tmp_path,
     assert [r['status'] for r in rows] == ['converged', 'max_iterations', 'exception',
                                            'converged', 'converged']
     assert rows[0]['worst_row'] == 'dynamics[k=0, i=3]' and rows[0]['iterations'] == 250
+    assert rows[0]['algorithm1_end']['mode'] == 'settled'
     assert 'RuntimeError: boom' in rows[2]['message']
     assert doc['converged_fraction'] == pytest.approx(3 / 5)
     # --sweep-keep adds to the file's other rows
@@ -184,3 +188,16 @@ def test_sweep_writes_rows_after_every_goal_and_the_converged_fraction(tmp_path,
 def test_bench_solve_needs_tasks_or_sweep(tmp_path, capsys):
     assert cli.main(['bench-solve', '--json', str(tmp_path / 'b.json')]) == 2
     assert '--tasks is required' in capsys.readouterr().err
+
+
+def test_failure_diagnosis_tells_a_cycle_from_a_stall():
+    def rows(J_ep, violation):
+        return [dict(phase='tail', J_px=1e-4, J_ep=J_ep, violation=violation,
+                     worst_row='dynamics[k=2, i=14]')] * 50 + [
+            dict(phase='refine', J_px=1e-7, J_ep=0.0, violation=0.0, worst_row='')] * 5
+    cycle = bench_solve.failure_diagnosis(rows(1e-10, 1e-2), 1e-5)
+    assert cycle['mode'] == 'cycle' and cycle['window'] == 50
+    assert cycle['worst_row'] == 'dynamics[k=2, i=14]'
+    assert bench_solve.failure_diagnosis(rows(2e-3, 3e-3), 1e-5)['mode'] == 'stall'
+    assert bench_solve.failure_diagnosis(rows(1e-10, 1e-9), 1e-5)['mode'] == 'settled'
+    assert bench_solve.failure_diagnosis([], 1e-5) == {}

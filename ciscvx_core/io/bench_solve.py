@@ -266,7 +266,10 @@ def start_on_terrain(d, model):
 
 def sweep_row(path, params, result):
     """One row of ``sweep``: the issue's keys (task, params, status, iterations,
-    solve_time_s) and what says why a goal failed (the last iterate's J_ep, δ and worst row)."""
+    solve_time_s) and what says why a goal failed (the last iterate's J_ep, δ and worst row,
+    the verification's report, the refinement's outcome, the early stops and
+    :func:`failure_diagnosis` of Algorithm 1's end)."""
+    from .outputs import history_rows
     last = result.history[-1] if result.history else None
     return dict(task=path, params=dict(params), status=str(result.status),
                 iterations=int(result.iterations), solve_time_s=float(result.solve_time_s),
@@ -277,7 +280,48 @@ def sweep_row(path, params, result):
                 verification_passed=bool(result.verification.passed),
                 J_ep=float(result.J_ep), delta=float(result.delta),
                 worst_row=last.worst_row if last is not None else '',
-                message=str(result.message)[:400])
+                message=str(result.message)[:400],
+                verification_report=str(result.verification.report),
+                refinement=(None if result.refinement is None else
+                            dict(status=str(result.refinement.status),
+                                 used=bool(result.refinement.used))),
+                early_stops=[dict(s) for s in result.profile.early_stops],
+                algorithm1_end=failure_diagnosis(history_rows(result),
+                                                 result.settings.eps_ep))
+
+
+#: iterations of Algorithm 1 at the end of a solve that :func:`failure_diagnosis` reads
+DIAGNOSIS_WINDOW = 100
+
+
+def failure_diagnosis(history, eps_ep, window=DIAGNOSIS_WINDOW):
+    """How Algorithm 1 ended, from ``summary.json``'s ``history`` (dicts with phase, J_px,
+    J_ep, violation, worst_row): the medians of J_px, J_ep and the violation over its last
+    ``window`` iterations (the refinement's left out) and the most frequent worst row there,
+    and ``mode``:
+
+    * ``cycle``: J_ep <= eps_ep while the violation at the linearization points stays 10x
+      above it and eps_ep (the steps claim the rows, the next point breaks them again);
+    * ``stall``: J_ep > eps_ep (the linearized rows are not met at the iterate);
+    * ``settled``: neither.
+    """
+    import collections
+    import statistics
+    rows = [r for r in history if r.get('phase') != 'refine'][-window:]
+    if not rows:
+        return {}
+    med = {k: statistics.median(float(r[k]) for r in rows) for k in ('J_px', 'J_ep',
+                                                                     'violation')}
+    worst = collections.Counter(r.get('worst_row', '') for r in rows).most_common(1)[0][0]
+    if med['J_ep'] > eps_ep:
+        mode = 'stall'
+    elif med['violation'] > 10.0 * max(med['J_ep'], eps_ep):
+        mode = 'cycle'
+    else:
+        mode = 'settled'
+    return dict(mode=mode, window=len(rows), median_J_px=med['J_px'],
+                median_J_ep=med['J_ep'], median_violation=med['violation'],
+                worst_row=worst)
 
 
 def exception_row(path, params, exc):
