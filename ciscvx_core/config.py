@@ -257,6 +257,8 @@ _TABLE = (
          'fixed, the literal rule)'),
         ('prox_max_factor', float, 100.0, (1.0, 1e6), 'adaptive proximal weight: the largest '
          'weight, times w_px'),
+        ('prox_min_factor', float, 1.0, (1e-6, 1.0), 'adaptive proximal weight: the smallest '
+         'weight, times w_px (below 1 the steps may grow where the linearization holds)'),
         ('prox_ratio_low', float, 0.25, (-1e6, 1.0), 'adaptive proximal weight: actual / '
          'predicted merit decrease below which the weight grows'),
         ('prox_ratio_high', float, 0.75, (0.0, 1e6), 'adaptive proximal weight: actual / '

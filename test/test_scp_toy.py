@@ -282,6 +282,17 @@ def test_prox_weight_grows_on_a_poor_ratio_shrinks_on_a_good_one_and_holds_acros
     assert scp.loop.prox_weight(s.replace(prox_growth=1.0), 10.0, pending, 9.0, 0.5) == 10.0
 
 
+def test_prox_weight_below_w_px_with_prox_min_factor():
+    s = ScpSettings(w_px=10.0, w_ep=100.0, prox_growth=2.0, prox_min_factor=0.25)
+    good = (10.0, 2.0, 0.01, 0.5)       # m_lin = 2 + 100 * 0.01 = 3; actual merit 3: ratio 1
+    assert scp.loop.prox_weight(s, 10.0, good, 3.0, 0.5) == 5.0
+    assert scp.loop.prox_weight(s, 5.0, good, 3.0, 0.5) == 2.5
+    assert scp.loop.prox_weight(s, 2.5, good, 3.0, 0.5) == 2.5          # the floor
+    # a poor ratio below w_px grows back toward it, whatever J_ep (no cycle needed)
+    assert scp.loop.prox_weight(s, 2.5, good, 9.5, 0.5) == 5.0
+    assert scp.loop.prox_weight(s, 10.0, good, 9.5, 0.5) == 10.0
+
+
 def test_the_convergence_test_reads_j_px_at_the_fixed_weight():
     s = ScpSettings(w_px=10.0, eps_px=1e-6)
     assert scp.loop._converged_px(s, 1e-6, 10.0)

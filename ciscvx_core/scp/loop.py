@@ -144,10 +144,11 @@ def prox_weight(settings: ScpSettings, w_px: float, pending, merit_j: float,
     (m(z_{j-1}) - m_lin)``. Below ``prox_ratio_low`` the linearization did not hold over the
     step: when the step also claimed the linearized rows met (J_ep_j <= eps_ep: the cycle
     that J_ep hides, the violation at z_j far above J_ep_j), the weight grows by
-    ``prox_growth`` (at most ``prox_max_factor`` w_px); otherwise it is kept. Above
-    ``prox_ratio_high``, or when no decrease was predicted (a settled iterate), it shrinks by
-    it (at least w_px). A step across a change of delta (its rows changed, not only the
-    iterate) keeps the weight.
+    ``prox_growth`` (at most ``prox_max_factor`` w_px); otherwise it is kept, or grown back
+    toward w_px when below it. Above ``prox_ratio_high``, or when no decrease was predicted (a
+    settled iterate), it shrinks by it (at least ``prox_min_factor`` w_px: below 1 the steps
+    may grow where the linearization holds, e.g. a J_ep that crawls). A step across a change
+    of delta (its rows changed, not only the iterate) keeps the weight.
 
     Args:
         w_px: the weight the step z_{j-1} -> z_j was taken with.
@@ -167,11 +168,11 @@ def prox_weight(settings: ScpSettings, w_px: float, pending, merit_j: float,
         rho = actual / predicted
         if rho < s.prox_ratio_low:
             if J_ep_j > s.eps_ep:      # the step did not claim the rows: no cycle to damp
-                return float(w_px)
+                return min(w_px * s.prox_growth, base) if w_px < base else float(w_px)
             return min(w_px * s.prox_growth, base * s.prox_max_factor)
         if rho <= s.prox_ratio_high:
             return float(w_px)
-    return max(w_px / s.prox_growth, base)
+    return max(w_px / s.prox_growth, base * s.prox_min_factor)
 
 
 def _converged_px(settings: ScpSettings, J_px: float, w_px: float) -> bool:
