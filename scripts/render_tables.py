@@ -526,6 +526,7 @@ TABLES = {
             Column('descent + tail + refine', phase_split),
             Column('early stops: refinement', 'early_text'),
             Column('refinement at the end', 'refine_text'),
+            Column('δ back-offs', 'backoffs', integer),
             Column('Algorithm 1 ends in', 'algorithm1_end.mode', code),
             Column('median J_ep', 'algorithm1_end.median_J_ep', sig(2)),
             Column('median violation', 'algorithm1_end.median_violation', sig(2)),
