@@ -517,7 +517,7 @@ TABLES = {
     'sweep_diagnosis': Table(
         rows=(('', 'sweep_diagnosis.json'),), label='goal', expand=diagnosis_rows,
         command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
-                 '--sweep-only goal_x=1.2 --sweep-only seed=S --out DIR [--set ...] (see the '
+                 '--sweep-only goal_x=X --sweep-only seed=S --out DIR [--set ...] (see the '
                  "file's how)"),
         columns=(
             Column('settings', 'settings'),

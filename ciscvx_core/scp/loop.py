@@ -311,10 +311,12 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
                               pending=(merit_j, res.cost, res.J_ep, delta_j),
                               last_backoff=j + 1 if backoff else state.last_backoff, **best)
     if done:
+        scaled = ('' if w_px == s.w_px else
+                  f' (x (w_px {w_px:.3g} / {s.w_px:g})^2 = {res.J_px * (w_px / s.w_px) ** 2:.3g})')
         at = (f'fixed delta={up.delta:.3g}' if s.fixed_delta
               else f'delta={up.delta:.3g} <= {s.delta_min:g}')
         return _finish(new, Outcome.CONVERGED,
-                       f'converged after {j + 1} iterations: J_px={res.J_px:.3g} <= '
+                       f'converged after {j + 1} iterations: J_px={res.J_px:.3g}{scaled} <= '
                        f'{s.eps_px:g}, J_ep={res.J_ep:.3g} <= {s.eps_ep:g}, {at}',
                        best_z=z, best_iteration=j + 1, best_key=key)
     if j + 1 >= s.max_iterations:
