@@ -263,7 +263,7 @@ _TABLE = (
          'predicted merit decrease below which the weight grows'),
         ('prox_ratio_high', float, 0.75, (0.0, 1e6), 'adaptive proximal weight: actual / '
          'predicted merit decrease above which the weight shrinks back toward w_px'),
-        ('homotopy_backoff', int, 100, (0, 1000000), 'stall back-off of Algorithm 1: when '
+        ('homotopy_backoff', int, 0, (0, 1000000), 'stall back-off of Algorithm 1: when '
          'J_ep has stayed above eps_ep for this many iterations (since the start or the last '
          'back-off) and fallen by less than half over them, delta_{j+1} is raised by '
          'homotopy_backoff_factor (at most delta0): the iterate sits where the linearized '

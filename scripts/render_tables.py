@@ -257,6 +257,12 @@ def diagnosis_rows(d):
     return rows
 
 
+def backoff_rows(d):
+    """``sweep_diagnosis.json``: the goals solved with the stall back-off on."""
+    return [(f"`monopod_flat` goal_x {r['params']['goal_x']:g}, seed {r['params']['seed']}", r)
+            for r in d['backoff_runs']]
+
+
 def preload_rows(d):
     return [(f'`{robot}`', p) for robot, p in sorted(d['preload'].items())]
 
@@ -500,8 +506,9 @@ TABLES = {
     # docs/solver.md: convergence on goals no one tuned for (bench-solve --sweep)
     'bench_sweep': Table(
         rows=(('', 'bench_sweep.json'),), label='base task', expand=sweep_rows,
-        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots ROBOT '
-                 '--sweep-keep --json benchmarks/results/bench_sweep.json'),
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
+                 '--sweep-only NAME=V,... --out DIR --json FILE, parts of the grid merged (the '
+                 "file's notes)"),
         columns=(
             Column('goal', 'params_text'),
             Column('status', 'status', code),
@@ -533,10 +540,23 @@ TABLES = {
             Column('its worst row', 'algorithm1_end.worst_row', code),
             Column('verification', 'verification_report', lambda v: v or 'passed'),
         )),
+    'sweep_backoff': Table(
+        rows=(('', 'sweep_diagnosis.json'),), label='goal', expand=backoff_rows,
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
+                 '--sweep-only NAME=V,... --set homotopy_backoff=100 --out DIR (see the file\'s '
+                 'how)'),
+        columns=(
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('δ back-offs', 'backoffs', integer),
+            Column('smallest δ of Algorithm 1', 'min_delta', sig(2)),
+            Column('its last δ', 'final_delta', sig(2)),
+        )),
     'bench_sweep_summary': Table(
         rows=(('', 'bench_sweep.json'),), label='base task', expand=sweep_summary_rows,
-        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots ROBOT '
-                 '--sweep-keep --json benchmarks/results/bench_sweep.json'),
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
+                 '--sweep-only NAME=V,... --out DIR --json FILE, parts of the grid merged (the '
+                 "file's notes)"),
         columns=(
             Column('goals solved', 'goals', integer),
             Column('converged', 'converged', integer),

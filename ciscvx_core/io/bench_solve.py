@@ -32,7 +32,7 @@ import tempfile
 
 #: The overrides that turn today's defaults back into the literal method (the defaults on
 #: ``main`` before issue 17's rules): one entry per speed rule that is on by default.
-LITERAL = {'refine_after_stable': 0, 'homotopy_settle_px': 0.0, 'homotopy_backoff': 0}
+LITERAL = {'refine_after_stable': 0, 'homotopy_settle_px': 0.0}
 
 WARM_NOTE = ('runs.warm is null: the warm start from an earlier plan (issue 17, point 4: the '
              "planner's plan cache, solve --warm-start) does not exist yet")
