@@ -201,6 +201,10 @@ _TABLE = (
          "transcription: 4 classical RK4, 5 the fifth-order weights of Fehlberg's RK4(5) pair"),
         ('seed', int, 0, (0, 2 ** 31 - 1), 'seed of the initial guess (contact forces sampled '
          'from the friction cone)'),
+        ('guess_start_load', bool, False, None, "naive guess: the contacts on the ground at "
+         'the start carry the weight over the first interval (normal force m g shared, no '
+         'tangential force) and the first node has no impulse, instead of the sampled ones '
+         '(false: Sec. VI\'s samples everywhere)'),
         ('friction', float, 1.0, (0.0, 10.0), 'friction coefficient mu of every contact'),
         ('restitution', float, 0.0, (0.0, 1.0), 'coefficient of restitution of every contact '
          '(6c)'),

@@ -229,3 +229,18 @@ def test_small_solve_reports_honestly_and_writes_the_contract(small, tmp_path):
             assert got.dtype == want.dtype and np.array_equal(got, want), name
         else:
             assert got == want, name
+
+
+def test_initial_guess_with_start_load_holds_the_weight_on_the_first_interval(small):
+    """``guess_start_load``: the first interval's normal forces carry m g (shared by the contacts
+    on the ground at the start), no tangential force, no impulse at the first node; the other
+    intervals keep Sec. VI's samples (the same as without it)."""
+    settings, model, p = small
+    loaded = build_problem(p.task, settings.replace(guess_start_load=True), model)
+    a, b = p.layout.unpack(p.initial_guess()), loaded.layout.unpack(loaded.initial_guess())
+    na, nc = model.n_act, model.n_contacts
+    phi = b['U'][0, :, na:na + 2 * nc].reshape(2, nc, 2)
+    np.testing.assert_allclose(phi[..., 1].sum(axis=-1), p.scales.force)
+    assert np.all(phi[..., 0] == 0.0) and np.all(b['Phi'][0] == 0.0)
+    np.testing.assert_array_equal(b['U'][1:], a['U'][1:])
+    np.testing.assert_array_equal(b['Phi'][1:], a['Phi'][1:])

@@ -337,7 +337,19 @@ class CitoProblem:
             return np.stack([t, n], axis=-1)
 
         U[:, :, na:na + 2 * nc] = cone_samples((N - 1, 2), sc.force / nc).reshape(N - 1, 2, -1)
-        return np.array(xs), cone_samples((N,), 0.1 * sc.impulse / nc)
+        Phi = cone_samples((N,), 0.1 * sc.impulse / nc)
+        if self.settings.guess_start_load:
+            # the contacts on the ground at the start carry the weight over the first interval
+            # (normal force m g shared, no tangential force), and no impulse at the first node
+            q, v = xs[0][:model.nq], xs[0][model.nq:]
+            ck = dyn.contact_kinematics(model, self.terrain, q, v)
+            on = np.asarray(ck.sd) <= 1e-3 * sc.length
+            if on.any():
+                share = np.where(on, sc.force / on.sum(), 0.0)
+                U[0, :, na:na + 2 * nc:2] = 0.0
+                U[0, :, na + 1:na + 2 * nc:2] = share
+                Phi[0] = 0.0
+        return np.array(xs), Phi
 
     def _reference_guess(self, U, S, ref):
         """Node states, FOH torques and contact loads from ``ref``; fills U in place."""
