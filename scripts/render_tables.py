@@ -266,6 +266,57 @@ def exploration_rule_rows(d):
     return rows
 
 
+def sweep_rows(d):
+    """``bench_sweep.json``: one row per goal of the sweep, labelled by its base task."""
+    rows = []
+    for r in d['sweep']:
+        stem = os.path.splitext(os.path.basename(r['task']))[0]
+        params = ', '.join(f'{k} {v:g}' for k, v in r['params'].items())
+        rows.append((f'`{stem}`', dict(r, params_text=params)))
+    return rows
+
+
+def sweep_phase_split(d):
+    """``descent + tail + refine`` of a sweep row; '–' for a goal that raised."""
+    return phase_split(d) if d.get('iterations_by_phase') else '–'
+
+
+def sweep_summary_rows(d):
+    """``bench_sweep.json``: one row per base task (the goals converged of those solved),
+    then the whole sweep."""
+    groups = {}
+    for r in d['sweep']:
+        groups.setdefault(os.path.splitext(os.path.basename(r['task']))[0], []).append(r)
+    rows = []
+    for stem, rs in groups.items() if len(groups) > 1 else ():
+        n = sum(r['status'] == 'converged' for r in rs)
+        rows.append((f'`{stem}`', dict(goals=len(rs), converged=n, fraction=n / len(rs))))
+    n = sum(r['status'] == 'converged' for r in d['sweep'])
+    rows.append(('all', dict(goals=len(d['sweep']), converged=n,
+                             fraction=d['converged_fraction'])))
+    return rows
+
+
+def diagnosis_rows(d):
+    """``sweep_diagnosis.json``: one row per investigation solve."""
+    rows = []
+    for r in d['rows']:
+        params = ', '.join(f'{k} {v:g}' for k, v in r['params'].items())
+        refine = r.get('refinement') or {}
+        rows.append((f'`monopod_flat` {params}', dict(
+            r, refine_text=(f"{refine.get('status')}{'' if refine.get('used') else ', not used'}"
+                            if refine else '–'),
+            early_text=', '.join(f"{s['iteration']}: {s['refinement']}"
+                                 for s in r['early_stops']) or '–')))
+    return rows
+
+
+def backoff_rows(d):
+    """``sweep_diagnosis.json``: the goals solved with the stall back-off on."""
+    return [(f"`monopod_flat` goal_x {r['params']['goal_x']:g}, seed {r['params']['seed']}", r)
+            for r in d['backoff_runs']]
+
+
 def preload_rows(d):
     return [(f'`{robot}`', p) for robot, p in sorted(d['preload'].items())]
 
@@ -578,6 +629,65 @@ TABLES = {
             Column('descent + tail + refine', phase_split),
             Column('torque vs literal', 'torque_change', signed_percent),
             Column('verified', 'verified', yes_no),
+        )),
+    # docs/solver.md: convergence on goals no one tuned for (bench-solve --sweep)
+    'bench_sweep': Table(
+        rows=(('', 'bench_sweep.json'),), label='base task', expand=sweep_rows,
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
+                 '--sweep-only NAME=V,... --out DIR --json FILE, parts of the grid merged (the '
+                 "file's notes)"),
+        columns=(
+            Column('goal', 'params_text'),
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('descent + tail + refine', sweep_phase_split),
+            Column('solve [s]', 'solve_time_s', fixed(1)),
+            Column('torque cost [N²m²s]', lambda d: d.get('torque_cost'), optional(fixed(1))),
+            Column('last worst row', lambda d: d.get('worst_row') or None, optional(code)),
+        ),
+        note=('`goal_x`: the goal root x [m]; `seed`: `solver.seed` (the naive start\'s '
+              'sampled contact forces); `amplitude`: the sinusoid\'s [m], the start\'s feet '
+              'moved onto it.')),
+    'sweep_diagnosis': Table(
+        rows=(('', 'sweep_diagnosis.json'),), label='goal', expand=diagnosis_rows,
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
+                 '--sweep-only goal_x=X --sweep-only seed=S --out DIR [--set ...] (see the '
+                 "file's how)"),
+        columns=(
+            Column('settings', 'settings'),
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('descent + tail + refine', phase_split),
+            Column('early stops: refinement', 'early_text'),
+            Column('refinement at the end', 'refine_text'),
+            Column('δ back-offs', 'backoffs', integer),
+            Column('Algorithm 1 ends in', 'algorithm1_end.mode', code),
+            Column('median J_ep', 'algorithm1_end.median_J_ep', sig(2)),
+            Column('median violation', 'algorithm1_end.median_violation', sig(2)),
+            Column('its worst row', 'algorithm1_end.worst_row', code),
+            Column('verification', 'verification_report', lambda v: v or 'passed'),
+        )),
+    'sweep_backoff': Table(
+        rows=(('', 'sweep_diagnosis.json'),), label='goal', expand=backoff_rows,
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
+                 '--sweep-only NAME=V,... --set homotopy_backoff=100 --out DIR (see the file\'s '
+                 'how)'),
+        columns=(
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('δ back-offs', 'backoffs', integer),
+            Column('smallest δ of Algorithm 1', 'min_delta', sig(2)),
+            Column('its last δ', 'final_delta', sig(2)),
+        )),
+    'bench_sweep_summary': Table(
+        rows=(('', 'bench_sweep.json'),), label='base task', expand=sweep_summary_rows,
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
+                 '--sweep-only NAME=V,... --out DIR --json FILE, parts of the grid merged (the '
+                 "file's notes)"),
+        columns=(
+            Column('goals solved', 'goals', integer),
+            Column('converged', 'converged', integer),
+            Column('converged fraction', 'fraction', percent(0)),
         )),
     'bench_preload': Table(
         rows=(('', 'bench_solve.json'),), label='robot', expand=preload_rows,
