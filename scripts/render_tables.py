@@ -341,6 +341,12 @@ def library_rows(d):
     values = ', '.join(f'{v:g}' for v in d['values'])
     rows = [(f"`--workers {r['workers']}`, `{d['key']}` {values}",
              dict(r, ratio=r['goals_per_hour'] / one)) for _, r in sorted(d['runs'].items())]
+    whole = d.get('whole_grid_runs')
+    if whole:
+        one = whole['runs']['workers_1']['goals_per_hour']
+        rows += [(f"`--workers {r['workers']}`, the whole grid, one run for both",
+                  dict(r, ratio=r['goals_per_hour'] / one))
+                 for _, r in sorted(whole['runs'].items())]
     full = d.get('full_grid')
     if full:
         rows.append((f"`--workers {full['workers']}`, the whole grid", dict(full, ratio=None)))
@@ -730,7 +736,9 @@ TABLES = {
     'library': Table(
         rows=(('', 'library.json'),), label='run', expand=library_rows,
         command=('python -m benchmarks.bench_library --every 3; '
-                 'python -m benchmarks.bench_library --full-grid 2'),
+                 'python -m benchmarks.bench_library --full-grid 2; '
+                 'python -m benchmarks.bench_library --skip-kill --json FILE (its runs copied '
+                 'into whole_grid_runs)'),
         columns=(
             Column('goals', 'goals', integer),
             Column('valid', 'valid', integer),
