@@ -382,13 +382,15 @@ def test_malformed_goals_get_error_codes_and_leave_node_and_memory_intact(ros, c
     a readable message (a topic goal: one Plan on ~/plan, STATUS_INVALID_GOAL, the same code as
     the action goal got); nothing is solved; the node serves afterwards; and memory
     does not grow: after a warm-up round of the same goals, gc and the action server's result
-    timeout (1 s here, so retained results are not counted), ROUNDS more rounds (~360 action
+    timeout (5 s here, so retained results are not counted; with 1 s a loaded CI machine let it
+    expire before the client's result request came, and rclpy then answers an empty default
+    result), ROUNDS more rounds (~360 action
     goals, as many on the topic) must add less than RSS_BOUND_MIB of RSS, i.e. under ~22 KiB
     per goal (measured: 0.6 MiB over 180 goals alone, 4.4 MiB once in the full suite, where the
     allocator of a 1.3 GiB process grows in steps; a leaked rejected plan, model or job per goal
     would exceed it), and the server must hold no goal afterwards."""
     ROUNDS, RSS_BOUND_MIB = 8, 8.0
-    planner = RecordingPlanner.make(ros, result_timeout_s=1.0)
+    planner = RecordingPlanner.make(ros, result_timeout_s=5.0)
     client = clients()
     plans = plan_answers(ros)
     pub = ros.node('goal_publisher').create_publisher(GoalState, '/planner/goal', qos.GOAL)
@@ -432,8 +434,8 @@ def test_malformed_goals_get_error_codes_and_leave_node_and_memory_intact(ros, c
     assert client.robot_info().success
 
     # memory: a warm-up round, then four rounds, RSS after gc
-    def expired():     # the action server dropped every finished goal (result timeout 1 s)
-        return ros.wait_for(lambda: not planner._action._goal_handles, 5.0)
+    def expired():     # the action server dropped every finished goal (result timeout 5 s)
+        return ros.wait_for(lambda: not planner._action._goal_handles, 20.0)
 
     for goal, expected in sent:
         ask(goal, expected)
