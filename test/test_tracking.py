@@ -196,3 +196,111 @@ def test_track_command_writes_the_row_of_a_plan(tmp_path):
         assert key in row, key
     assert row['mode'] == 'tvlqr' and row['fell'] is False
     assert row['final_root_error_m'] < 0.02          # TVLQR holds the standing pose
+
+
+#: Two hinged links driven by two motors, no contact: smooth dynamics for derivative checks.
+ARM_XML = """
+<mujoco>
+  <option timestep="0.01"/>
+  <worldbody>
+    <body name="upper">
+      <joint name="shoulder" type="hinge" axis="0 1 0" damping="0.1"/>
+      <geom type="capsule" fromto="0 0 0 0 0 -0.4" size="0.04" mass="1"/>
+      <body name="lower" pos="0 0 -0.4">
+        <joint name="elbow" type="hinge" axis="0 1 0" damping="0.1"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.03" mass="0.5"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="shoulder" ctrlrange="-5 5"/>
+    <motor joint="elbow" ctrlrange="-5 5"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def _held_map(model, x, u, steps):
+    """State after ``steps`` physics steps from ``x`` with the control ``u`` held."""
+    d = mujoco.MjData(model)
+    d.qpos[:], d.qvel[:] = x[:model.nq], x[model.nq:]
+    d.ctrl[:] = u
+    for _ in range(steps):
+        mujoco.mj_step(model, d)
+    return np.concatenate([d.qpos, d.qvel])
+
+
+def test_mpc_derivatives_of_a_held_control_period_match_finite_differences_of_its_map():
+    """With ``frame_skip`` F, ``A = A_F ⋯ A_1`` and ``B = Σ_s A_F ⋯ A_{s+1} B_s`` are the Jacobians
+    of the F-step map with the control held: checked against central differences of that map."""
+    from ciscvx_core.control.ilqr import ILQRTracker
+    from ciscvx_core.control.predictive_sampling import plan_from_trajectory
+    model = mujoco.MjModel.from_xml_string(ARM_XML)
+    fs = 5
+    t = np.linspace(0.0, 0.5, 6)
+    plan = plan_from_trajectory(t, np.zeros((6, 2)), np.zeros((6, 2)), np.zeros((6, 2)),
+                                np.zeros((6, 2)))
+    tracker = ILQRTracker(model, plan, MPCConfig(frame_skip=fs, horizon_s=0.15))
+    assert tracker.T == 3 and tracker.dt == pytest.approx(0.05)
+    x0 = np.array([0.4, -0.7, 1.0, -0.5])
+    us = np.array([[1.5, -0.8], [0.3, 2.0], [-1.0, 0.5]])
+    xs, us_out, sub = tracker._rollout(x0, 0.0, np.zeros(model.nv), us)
+    np.testing.assert_allclose(us_out, us)
+    np.testing.assert_allclose(xs[1], _held_map(model, x0, us[0], fs), atol=1e-12)
+    tracker._derivatives(us_out, sub, 0.0)
+    eps = 1e-6
+    for k in range(3):
+        A_fd = np.column_stack([
+            (_held_map(model, xs[k] + eps * e, us[k], fs)
+             - _held_map(model, xs[k] - eps * e, us[k], fs)) / (2 * eps) for e in np.eye(4)])
+        B_fd = np.column_stack([
+            (_held_map(model, xs[k], us[k] + eps * e, fs)
+             - _held_map(model, xs[k], us[k] - eps * e, fs)) / (2 * eps) for e in np.eye(2)])
+        np.testing.assert_allclose(tracker.A[k], A_fd, atol=2e-5, rtol=1e-4)
+        np.testing.assert_allclose(tracker.B[k], B_fd, atol=2e-5, rtol=1e-4)
+
+
+def test_mpc_at_the_env_control_step_brings_halfcheetah_back_to_a_rollout_open_loop_leaves():
+    """Gymnasium's HalfCheetah-v5 (50 ms control step, 5 physics steps): a 1.2 s open-loop
+    rollout from the env's reset state becomes the plan. From another reset (seed 7) with the
+    torso pitched 0.15 rad, replaying the plan's actions ends more than 20 cm from the plan's
+    root; the receding-horizon iLQR on the env's model (frame_skip 5) ends within 3 cm."""
+    from ciscvx_core.control.ilqr import ILQRTracker
+    from ciscvx_core.control.predictive_sampling import plan_from_trajectory
+    from ciscvx_core.experiments import cheetah_env as ce
+    model = ce.planning_model()
+    env = ce.make_env()
+    try:
+        env.reset(seed=0)
+        u = env.unwrapped
+        assert u.frame_skip == 5 and u.dt == pytest.approx(0.05)
+        n = 24
+        k = np.arange(n)[:, None]
+        actions = np.clip(0.8 * np.sin(2 * np.pi * 2.5 * 0.05 * k + np.arange(6)), -1, 1)
+        qpos, qvel = [u.data.qpos.copy()], [u.data.qvel.copy()]
+        for a in actions:
+            env.step(a)
+            qpos.append(u.data.qpos.copy())
+            qvel.append(u.data.qvel.copy())
+        ctrl = np.concatenate([actions, actions[-1:]])
+        plan = plan_from_trajectory(0.05 * np.arange(n + 1), np.array(qpos), np.array(qvel),
+                                    ctrl, ctrl * model.actuator_gear[:, 0])
+
+        def final_error(controller):
+            env.reset(seed=7)
+            d = u.data
+            d.qpos[2] += 0.15
+            mujoco.mj_forward(u.model, d)
+            for i in range(n):
+                env.step(np.clip(controller(i, d), -1, 1))
+            return abs(d.qpos[0] - plan.qpos[-1, 0]), abs(d.qpos[2] - plan.qpos[-1, 2])
+
+        open_x, open_pitch = final_error(lambda i, d: actions[i])
+        tracker = ILQRTracker(model, plan, MPCConfig(frame_skip=5, horizon_s=0.5,
+                                                     replan_steps=1, iterations=2))
+        mpc_x, mpc_pitch = final_error(lambda i, d: tracker.control(d))
+    finally:
+        env.close()
+    assert tracker.dt == pytest.approx(0.05) and tracker.solves == n
+    assert open_x > 0.2, (open_x, open_pitch)       # measured 0.45 m
+    assert mpc_x < 0.03 and mpc_pitch < 0.05, (mpc_x, mpc_pitch)     # measured 4 mm, 0.014 rad

@@ -18,7 +18,14 @@ noise) minimize the tracking cost of :mod:`.tvlqr` (``TrackingCost``) over the n
    the first that lowers the cost is kept (``μ`` shrinks), else the nominal stays (``μ`` grows).
 
 Between solves the controller applies the last solution's policy ``u_j + K_j (x − x_j)`` (``j``:
-steps since the solve), so the gains act at every physics step.
+steps since the solve), so the gains act at every control step.
+
+Control period. By default one iLQR step is one physics step (``frame_skip`` 1, the tracker's
+replay). With ``frame_skip`` F each control is held over F physics steps, as an env with a
+coarser control period does (Gymnasium's ``HalfCheetah-v5``: F = 5 on 10 ms, a 50 ms control
+step): the horizon, the cost's ``dt`` and ``replan_steps`` count control periods, and the
+derivatives of one period are chained from the F physics steps it holds the control over,
+``A = A_F ⋯ A_1``, ``B = Σ_s A_F ⋯ A_{s+1} B_s``, each one-sided at a contact onset.
 """
 import math
 import time
@@ -44,7 +51,9 @@ class MPCConfig:
     success); ``alphas``: line-search step sizes, tried in order; ``feedback``: apply the gains
     ``K`` between solves (else the solution's controls alone); ``shrink``: end the horizon at the
     plan's end (its last state is then the terminal target) rather than past it, where the
-    plan's end values would be held as the reference.
+    plan's end values would be held as the reference; ``frame_skip``: physics steps per control
+    period, each control held over them (module docstring; ``horizon_s`` and ``replan_steps``
+    then count control periods).
     """
 
     horizon_s: float = 0.3
@@ -59,10 +68,12 @@ class MPCConfig:
     alphas: tuple = (1.0, 0.5, 0.25, 0.1, 0.03)
     feedback: bool = True
     shrink: bool = True
+    frame_skip: int = 1
 
     def __post_init__(self):
         if not self.horizon_s > 0 or self.replan_steps < 1 or self.iterations < 1 \
-                or self.first_iterations < 1 or not self.eps > 0 or not self.alphas:
+                or self.first_iterations < 1 or not self.eps > 0 or not self.alphas \
+                or self.frame_skip < 1:
             raise ValueError(f'invalid MPC settings {self}')
 
 
@@ -78,7 +89,9 @@ class ILQRTracker:
         self.model, self.plan = model, plan
         self.config = config or MPCConfig()
         self.cost = cost or default_cost(model)
-        self.dt = float(model.opt.timestep)
+        self.fs = int(self.config.frame_skip)
+        self.h = float(model.opt.timestep)         # physics step, s
+        self.dt = self.fs * self.h                 # control period, s
         self.T = max(2, int(round(self.config.horizon_s / self.dt)))
         self.Q, self.R, self.Qf = self.cost.matrices(model)
         self.q_diag, self.r_diag = np.diag(self.Q).copy(), np.diag(self.R).copy()
@@ -86,8 +99,9 @@ class ILQRTracker:
         n, nu, T = 2 * model.nv, model.nu, self.T
         self.n, self.nu = n, nu
         self.scratch = mujoco.MjData(model)
-        self._work = (np.zeros((T, n, n)), np.zeros((T, n, nu)), np.zeros((T, n, n)),
-                      np.zeros((T, n, nu)))
+        S = T * self.fs
+        self._work = (np.zeros((S, n, n)), np.zeros((S, n, nu)), np.zeros((S, n, n)),
+                      np.zeros((S, n, nu)))
         self.A, self.B = np.zeros((T, n, n)), np.zeros((T, n, nu))
         self.mu = self.config.mu0
         self.u = None            # (T, nu) controls of the last solution
@@ -112,32 +126,40 @@ class ILQRTracker:
 
     def _rollout(self, x0, t0, warm, u_nom, x_nom=None, k_ff=None, K=None, alpha=0.0):
         """Rollout from ``x0`` of the nominal controls, or of the policy
-        ``u_nom + α k_ff + K (x − x_nom)``; returns ``(x (T+1, n), u (T, nu), warm (T, nv),
-        near (T,))``, ``near``: the steps that start near a contact onset."""
-        m, d = self.model, self.scratch
+        ``u_nom + α k_ff + K (x − x_nom)``, each control held over ``frame_skip`` physics steps;
+        returns ``(x (T+1, n), u (T, nu), sub)``, ``sub = (x_s (S, n), warm_s (S, nv), near_s
+        (S,))`` at the S = T·frame_skip physics steps: the state each starts from, its solver
+        warm start and whether it starts near a contact onset."""
+        m, d, fs = self.model, self.scratch, self.fs
         T = len(u_nom)
         xs = np.empty((T + 1, self.n))
         us = np.empty((T, self.nu))
-        warms = np.empty((T, m.nv))
-        near = np.zeros(T, dtype=bool)
+        x_s = np.empty((T * fs, self.n))
+        warms = np.empty((T * fs, m.nv))
+        near = np.zeros(T * fs, dtype=bool)
         set_state(m, d, x0, time=t0, warmstart=warm)
         xs[0] = x0
         nq, lo, hi, band = m.nq, self.lo, self.hi, self.config.onset_band
         closed = K is not None
         if closed:
             u_open = u_nom + alpha * k_ff
+        x = x0
         for k in range(T):
             u = u_open[k] + K[k] @ (xs[k] - x_nom[k]) if closed else u_nom[k]
             u = np.minimum(np.maximum(u, lo), hi)
             us[k] = u
-            warms[k] = d.qacc_warmstart
             d.ctrl[:] = u
-            mujoco.mj_step(m, d)
-            if d.ncon:
-                near[k] = near_contact_onset(d, band)
+            for s in range(fs):
+                i = k * fs + s
+                x_s[i] = x
+                warms[i] = d.qacc_warmstart
+                mujoco.mj_step(m, d)
+                if d.ncon:
+                    near[i] = near_contact_onset(d, band)
+                x = np.concatenate([d.qpos, d.qvel])
             xs[k + 1, :nq] = d.qpos
             xs[k + 1, nq:] = d.qvel
-        return xs, us, warms, near
+        return xs, us, (x_s, warms, near)
 
     def _cost(self, xs, us, x_ref, u_ref):
         ex = xs - x_ref
@@ -147,9 +169,23 @@ class ILQRTracker:
         total = run + term
         return total if np.isfinite(total) else math.inf
 
-    def _derivatives(self, xs, us, warms, near, t0):
-        self.A, self.B = trajectory_transitions(self.model, self.scratch, xs, us, warms, t0,
-                                                self.config.eps, self._work, near)
+    def _derivatives(self, us, sub, t0):
+        """``A`` (T, n, n), ``B`` (T, n, nu) of each control period along the rollout ``sub``
+        (:meth:`_rollout`): one physics step's, or the chain over ``frame_skip`` of them."""
+        x_s, warms, near = sub
+        fs = self.fs
+        A, B = trajectory_transitions(self.model, self.scratch, x_s, np.repeat(us, fs, axis=0),
+                                      warms, t0, self.config.eps, self._work, near)
+        if fs == 1:
+            self.A, self.B = A, B
+            return
+        T = len(us)
+        A, B = A.reshape(T, fs, self.n, self.n), B.reshape(T, fs, self.n, self.nu)
+        Ac, Bc = A[:, 0].copy(), B[:, 0].copy()
+        for s in range(1, fs):
+            Bc = A[:, s] @ Bc + B[:, s]
+            Ac = A[:, s] @ Ac
+        self.A, self.B = Ac, Bc
 
     def _backward(self, xs, us, x_ref, u_ref):
         """Feed-forward steps (T, nu) and gains (T, nu, n), or None when ``Q_uu`` is not
@@ -213,12 +249,12 @@ class ILQRTracker:
             kept = self.u[shift:][:T]
             u_nom = np.concatenate([kept, u_ref[len(kept):T]])
             iterations = cfg.iterations
-        xs, us, warms, near = self._rollout(x0, t0, warm, u_nom)
+        xs, us, sub = self._rollout(x0, t0, warm, u_nom)
         cost = self._cost(xs, us, x_ref, u_ref)
         K = np.zeros((T, self.nu, self.n))
         for _ in range(iterations):
             self.iterations += 1
-            self._derivatives(xs, us, warms, near, t0)
+            self._derivatives(us, sub, t0)
             step = None
             while step is None and self.mu <= cfg.mu_max:
                 step = self._backward(xs, us, x_ref, u_ref)
@@ -230,10 +266,10 @@ class ILQRTracker:
             k_ff, K_new = step
             improved = False
             for alpha in cfg.alphas:
-                xn, un, wn, nn = self._rollout(x0, t0, warm, us, xs, k_ff, K_new, alpha)
+                xn, un, sn = self._rollout(x0, t0, warm, us, xs, k_ff, K_new, alpha)
                 c = self._cost(xn, un, x_ref, u_ref)
                 if c < cost:
-                    xs, us, warms, near, cost, K = xn, un, wn, nn, c, K_new
+                    xs, us, sub, cost, K = xn, un, sn, c, K_new
                     improved = True
                     break
             if improved:
@@ -249,8 +285,8 @@ class ILQRTracker:
         self.last_cost = cost
 
     def control(self, data):
-        """``ctrl`` (nu,) for ``data``'s state: a new solve every ``replan_steps`` steps, the
-        last solution's policy in between."""
+        """``ctrl`` (nu,) for ``data``'s state: a new solve every ``replan_steps`` control
+        periods, the last solution's policy in between (call it once per control period)."""
         t0 = time.perf_counter()
         x = state_of(data)
         j = int(round((data.time - self.t_solve) / self.dt)) if self.u is not None else None

@@ -7,8 +7,10 @@ a standalone predictive-sampling baseline, both scored by Gymnasium's ``HalfChee
 
 1. CI-SCvx: ``pipeline.solve`` on ``config/half_cheetah_flat.yaml`` (or ``--plan`` a
    ``solution.npz`` of an earlier ``ciscvx_core solve``, its ``summary.json`` beside it);
-2. tracking: :class:`~.predictive_sampling.PlanTracker` (LQR-style objective on the plan) in
-   closed loop on the real env, one replanning per env step;
+2. tracking in closed loop on the real env, one control per env step (50 ms): by default
+   (``--tracker mpc``) receding-horizon iLQR (:class:`~ciscvx_core.control.ilqr.ILQRTracker`)
+   on the env's own model, each control held over the env's 5 physics steps; ``--tracker ps``
+   is :class:`~.predictive_sampling.PlanTracker` (LQR-style objective on the plan);
 3. baseline: predictive sampling with the standalone reward
    (:class:`~.cheetah_env.BaselineObjective`), same horizon, same env seeds;
 4. a sweep of the baseline's noise scale and control-cost weight (distance–torque trade-off) and
@@ -33,6 +35,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import cheetah_env as ce  # noqa: E402
+from ..control.ilqr import ILQRTracker, MPCConfig  # noqa: E402
 from ..control.predictive_sampling import (PlanReference, PlanTracker,  # noqa: E402
                                            PredictiveSampler, SamplerConfig)
 
@@ -48,6 +51,10 @@ BASELINE_SAMPLER = dict(SAMPLER, noise=0.5)
 TRACKING_SAMPLER = dict(SAMPLER, noise=0.25)
 SWEEP_NOISE = (0.1, 0.25, 0.5, 0.75, 1.0)
 SWEEP_CTRL = (0.1, 0.4, 0.6, 0.7, 0.75, 0.8, 0.9, 1.0)
+# iLQR tracking at the env's control period: 0.5 s horizon (10 env steps), a solve at every env
+# step (the env's 50 ms step is ten times the replay tracker's), three iterations per solve.
+MPC_TRACKING = dict(frame_skip=FRAME_SKIP, horizon_s=0.5, replan_steps=1, iterations=3,
+                    first_iterations=6)
 INIT_TOLERANCE = 0.1         # a warm start's distance is within 10 % of the goal distance
 WARM_START_RULE = ('the least-torque fall-free baseline run (over the sweep\'s settings and '
                    f'seeds) whose distance is within {100 * INIT_TOLERANCE:g} % of the goal '
@@ -127,16 +134,51 @@ def run_tracking(model, plan, seed, sampler=None, weights=None, duration_s=DURAT
                                       seed, duration_s)
     finally:
         tracker.close()
-    err = trace['qpos'] - ref.at(trace['t'])['qpos']
-    metrics['tracking'] = dict(
-        rms_qpos=[float(v) for v in np.sqrt(np.mean(err ** 2, axis=0))],
-        rms_root_x_m=float(np.sqrt(np.mean(err[:, 0] ** 2))),
-        final_root_x_error_m=float(err[-1, 0]),
-        plan_distance_m=float(ref.at([duration_s])['qpos'][0, 0] - ref.at([0.0])['qpos'][0, 0]))
+    _tracking_errors(metrics, trace, ref, duration_s, model.actuator_gear[:, 0])
     w = tracker.objective.weights
     metrics.update(sampler=cfg.as_dict(), tracking_weights=dict(
         qpos=list(w.qpos), qvel=list(w.qvel), torque=list(w.torque), terminal=w.terminal))
     return metrics, trace
+
+
+def run_mpc_tracking(model, plan, seed, config=None, duration_s=DURATION_S):
+    """Receding-horizon iLQR tracking of ``plan`` from ``env.reset(seed)`` on ``model`` (the
+    env's MJCF, so derivatives and rollouts are the env's own dynamics), one control per env
+    step held over its ``FRAME_SKIP`` physics steps. Returns ``(metrics, trace)`` like
+    :func:`run_tracking`, with the tracker's settings and counters under ``mpc``."""
+    cfg = config or MPCConfig(**MPC_TRACKING)
+    tracker = ILQRTracker(model, plan, cfg)
+    metrics, trace = _closed_loop(lambda s, d: tracker.control(d), seed, duration_s)
+    _tracking_errors(metrics, trace, PlanReference(plan), duration_s,
+                     model.actuator_gear[:, 0])
+    metrics['mpc'] = dict(config={k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
+                          solves=tracker.solves, iterations=tracker.iterations,
+                          accepted=tracker.accepted, compute_time_s=tracker.compute_time_s,
+                          cost_weights=dict(qpos=list(tracker.cost.qpos),
+                                            qvel=list(tracker.cost.qvel),
+                                            torque=list(tracker.cost.torque)))
+    return metrics, trace
+
+
+def _tracking_errors(metrics, trace, ref, duration_s, gear):
+    """RMS state error to the plan at the env steps, and the executed against the planned torque
+    cost over the env steps that start within the plan's duration (Σ_k Σ_j τ_kj² dt, the plan's
+    τ sampled at the step starts, the executed one ``gear · action`` held over the step)."""
+    err = trace['qpos'] - ref.at(trace['t'])['qpos']
+    dt = float(metrics['dt'])
+    t = trace['t'][:-1]
+    inside = t < ref.duration - 1e-9
+    tau_exec = np.asarray(metrics['actions']) * gear
+    exec_cost = float(np.sum(tau_exec[inside] ** 2) * dt)
+    plan_cost = float(np.sum(ref.at(t[inside])['tau'] ** 2) * dt)
+    metrics['tracking'] = dict(
+        rms_qpos=[float(v) for v in np.sqrt(np.mean(err ** 2, axis=0))],
+        rms_root_x_m=float(np.sqrt(np.mean(err[:, 0] ** 2))),
+        final_root_x_error_m=float(err[-1, 0]),
+        plan_distance_m=float(ref.at([duration_s])['qpos'][0, 0] - ref.at([0.0])['qpos'][0, 0]),
+        plan_duration_s=float(ref.duration),
+        torque_executed_during_plan=exec_cost, torque_planned=plan_cost,
+        torque_ratio=exec_cost / plan_cost if plan_cost > 0 else None)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -319,6 +361,13 @@ def parse_args(argv=None):
                    'repository)')
     p.add_argument('--plan', help='track this solution.npz instead of solving')
     p.add_argument('--no-solve', action='store_true', help='baseline only (no CI-SCvx)')
+    p.add_argument('--tracker', choices=('mpc', 'ps'), default='mpc',
+                   help='controller that tracks the plan on the env: receding-horizon iLQR on '
+                   'the env\'s model at its 50 ms step (default) or predictive sampling')
+    p.add_argument('--baseline', metavar='CHEETAH_JSON',
+                   help='reuse the ps_baseline (headline runs and sweep) of an earlier '
+                   'cheetah.json instead of re-running it; its seeds, duration and sweep must '
+                   'be the ones asked for here (needs --plan or --init naive)')
     p.add_argument('--solve-iterations', type=int, default=0,
                    help='SCP iteration limit of the solve (default 0: the task file\'s '
                    'max_iterations)')
@@ -351,7 +400,33 @@ def parse_args(argv=None):
     if a.quick:
         a.seeds, a.sweep_noise, a.sweep_ctrl = '0', '0.25,0.5,1.0', ''
         a.solve_iterations = min(a.solve_iterations or 50, 50)
+    if a.baseline:
+        if not os.path.isfile(a.baseline):
+            p.error(f'--baseline {a.baseline}: no such file')
+        if not (a.plan or a.no_solve) and a.init == 'rollout':
+            p.error('--baseline keeps no rollouts to warm-start from: pass --plan or '
+                    '--init naive')
     return a
+
+
+def reuse_baseline(path, seeds, duration_s, sweeps):
+    """``(ps_baseline, trace)`` of an earlier ``cheetah.json``, its headline run replayed on the
+    env for the trace (the actions are stored). Raises ``ValueError`` when its seeds, duration
+    or swept values differ from the ones asked for: the comparison is at equal seeds."""
+    with open(path) as f:
+        b = json.load(f)['ps_baseline']
+    have = dict(seeds=b['all_seeds']['seeds'], duration_s=b['env']['duration_s'],
+                sweep={k: [r['value'] for r in v] for k, v in b['sweep'].items()})
+    want = dict(seeds=list(seeds), duration_s=duration_s,
+                sweep={k: list(v) for k, v in sweeps.items() if v})
+    if have != want:
+        raise ValueError(f'--baseline {path}: it ran {have}, this run asks for {want}')
+    metrics, trace = ce.evaluate_actions(b['actions'], b['seed'])
+    if abs(metrics['env_reward'] - b['env_reward']) > 1e-6 * max(1.0, abs(b['env_reward'])):
+        raise ValueError(f'--baseline {path}: its actions replay to reward '
+                         f'{metrics["env_reward"]:.6g}, not the stored {b["env_reward"]:.6g}')
+    b['reused_from'] = os.path.abspath(path)
+    return b, trace
 
 
 def _strip(metrics):
@@ -389,10 +464,17 @@ def main(argv=None):
     head_noise, head_ctrl = base_sampler['noise'], default_w.ctrl
 
     # 1. baseline sweep (the headline baseline is the default setting, first seed) -----------
-    log('predictive-sampling baseline ...')
-    for name, values in (('noise', _floats(args.sweep_noise)), ('ctrl', _floats(args.sweep_ctrl))):
-        if not values:
+    swept = dict(noise=_floats(args.sweep_noise), ctrl=_floats(args.sweep_ctrl))
+    if args.baseline:
+        log(f'baseline reused from {args.baseline}')
+        ps_baseline, traces['ps_baseline'] = reuse_baseline(args.baseline, seeds, args.duration,
+                                                            swept)
+        sweeps = ps_baseline['sweep']
+    for name, values in swept.items():
+        if not values or args.baseline:
             continue
+        if not sweeps:
+            log('predictive-sampling baseline ...')
         rows = []
         for v in values:
             noise, ctrl_w = (v, head_ctrl) if name == 'noise' else (head_noise, v)
@@ -402,11 +484,13 @@ def main(argv=None):
                              per_seed=[{k: r[k] for k in METRIC_KEYS + ('seed',)}
                                        for r in runs]))
         sweeps[name] = rows
-    head_runs = [baseline(head_noise, head_ctrl, s) for s in seeds]
-    ps_baseline, traces['ps_baseline'] = head_runs[0]
-    ps_baseline = dict(ps_baseline)
-    ps_baseline.update(env=dict(id=ce.ENV_ID, dt=ps_baseline['dt'], duration_s=args.duration),
-                       all_seeds=summarize([r[0] for r in head_runs]), sweep=sweeps)
+    if not args.baseline:
+        head_runs = [baseline(head_noise, head_ctrl, s) for s in seeds]
+        ps_baseline, traces['ps_baseline'] = head_runs[0]
+        ps_baseline = dict(ps_baseline)
+        ps_baseline.update(env=dict(id=ce.ENV_ID, dt=ps_baseline['dt'],
+                                    duration_s=args.duration),
+                           all_seeds=summarize([r[0] for r in head_runs]), sweep=sweeps)
 
     # 2. CI-SCvx plan, warm-started from one of the sweep's runs ----------------------------
     plan_info, plan = None, None
@@ -440,9 +524,12 @@ def main(argv=None):
                    message='no CI-SCvx solve was run (--no-solve)', seed=seeds[0])
     tracked.update({k: None for k in METRIC_KEYS}, actions=None)
     if plan is not None:
-        log('predictive-sampling tracking of the CI-SCvx plan ...')
-        runs = [run_tracking(model, plan, s, track_sampler, None, args.duration, args.nthread)
-                for s in seeds]
+        log(f'{args.tracker} tracking of the CI-SCvx plan ...')
+        if args.tracker == 'mpc':
+            runs = [run_mpc_tracking(model, plan, s, None, args.duration) for s in seeds]
+        else:
+            runs = [run_tracking(model, plan, s, track_sampler, None, args.duration,
+                                 args.nthread) for s in seeds]
         for (m, _), s in zip(runs, seeds):
             log(f'  tracked seed={s}: reward {m["env_reward"]:.1f}, distance '
                 f'{m["distance_m"]:.2f} m, torque {m["torque_cost"]:.0f}, falls {m["falls"]}, '
@@ -458,7 +545,7 @@ def main(argv=None):
                     vs_ps_baseline=against_headline)
         tracked = dict(status=plan_info['status'], valid=plan_info['valid'],
                        converged=plan_info['valid'], message=plan_info['message'],
-                       solve=plan_info, seed=seeds[0])
+                       solve=plan_info, seed=seeds[0], tracker=args.tracker)
         if plan_info['valid']:
             tracked.update(body)
         else:
