@@ -392,6 +392,40 @@ def _entry_text(r):
 # ------------------------------------------------------------------------------------------------
 # specs
 # ------------------------------------------------------------------------------------------------
+def _mean_std(key, digits):
+    return lambda d: f"{d[key]:.{digits}f} ± {d[key + '_std']:.{digits}f}"
+
+
+def cheetah_rows(d):
+    """``cheetah.json``: one row per baseline sweep setting (means over the seeds), then the
+    tracked CI-SCvx plan (its mean over the same seeds; labelled when the solve did not
+    converge, and then the best iterate's)."""
+    rows = []
+    for name, sweep in d['ps_baseline']['sweep'].items():
+        for r in sweep:
+            rows.append((f'baseline, {name} = {r["value"]:g}', r))
+    t = d['ci_scvx_tracked']
+    body = t if t['converged'] else t['unconverged_best_iterate']
+    label = (f'CI-SCvx plan tracked ({t.get("tracker", "ps")})' if t['converged'] else
+             f'best iterate tracked, NOT CONVERGED ({t["status"]})')
+    rows.append((label, body['all_seeds']))
+    return rows
+
+
+def cheetah_curve_rows(d):
+    """``cheetah.json``: the tracked plan against each baseline curve at equal distance."""
+    t = d['ci_scvx_tracked']
+    body = t if t['converged'] else t['unconverged_best_iterate']
+    return [(f'{name} sweep', at) for name, at in body['on_baseline_curve'].items()]
+
+
+def cheetah_seed_rows(d):
+    """``cheetah.json``: per env seed, the tracked plan's executed against planned torque."""
+    t = d['ci_scvx_tracked']
+    body = t if t['converged'] else t['unconverged_best_iterate']
+    return [(str(r['seed']), r) for r in body['tracking_per_seed']]
+
+
 @dataclass(frozen=True)
 class Column:
     header: str
@@ -418,6 +452,8 @@ BENCH_SOLVE_CMD = ('python -m ciscvx_core bench-solve --tasks config/monopod_red
 SOLVE_CMD = ('python -m ciscvx_core solve --task config/TASK.yaml --out DIR --no-figures '
              '--quiet')
 SHIPPED_TASKS = ('monopod_reduced', 'monopod_flat', 'biped_sinusoid')
+CHEETAH_CMD = ('python -m ciscvx_core.experiments.half_cheetah --out DIR; cp DIR/cheetah.json '
+               'benchmarks/results/cheetah.json')
 WARM_CMD = ('python -m benchmarks.warm_start --task config/monopod_reduced.yaml --json '
             'benchmarks/results/warm_start.json')
 
@@ -790,6 +826,44 @@ TABLES = {
         note=('Done goals lost: rows written before the kill that the rerun did not keep as '
               'they were; solved twice: goals in flight at the kill (started again by the '
               'rerun) and done goals solved again.')),
+    # docs/cheetah.md: the HalfCheetah study (baseline sweep and the tracked plan)
+    'cheetah': Table(
+        rows=(('', 'cheetah.json'),), label='run', expand=cheetah_rows, command=CHEETAH_CMD,
+        columns=(
+            Column('env seeds', lambda d: ','.join(map(str, d['seeds']))),
+            Column('env reward', _mean_std('env_reward', 1)),
+            Column('distance [m]', _mean_std('distance_m', 2)),
+            Column('torque cost [N²m²s]', _mean_std('torque_cost', 0)),
+            Column('falls', 'falls', integer),
+        ),
+        note='Means ± standard deviations over the env seeds, 3.2 s episodes of '
+             '`HalfCheetah-v5` scored by the env itself; torque cost Σ_k Σ_j (gear_j a_kj)² dt.'),
+    'cheetah_curve': Table(
+        rows=(('', 'cheetah.json'),), label='baseline curve', expand=cheetah_curve_rows,
+        command=CHEETAH_CMD,
+        columns=(
+            Column('at distance [m]', 'distance_m', fixed(2)),
+            Column('baseline torque there', 'baseline_torque_cost', fixed(0)),
+            Column('tracked plan torque', 'torque_cost', fixed(0)),
+            Column('torque saved', 'torque_improvement', signed_percent),
+            Column('baseline reward there', 'baseline_env_reward', fixed(1)),
+            Column('tracked plan reward', 'env_reward', fixed(1)),
+            Column('reward gained', 'env_reward_improvement', signed_percent),
+        ),
+        note='The baseline\'s mean curve interpolated linearly in distance at the tracked '
+             'plan\'s mean distance; positive = the tracked plan better.'),
+    'cheetah_seeds': Table(
+        rows=(('', 'cheetah.json'),), label='env seed', expand=cheetah_seed_rows,
+        command=CHEETAH_CMD,
+        columns=(
+            Column('torque executed, during the plan', 'torque_executed_during_plan', fixed(0)),
+            Column('torque planned', 'torque_planned', fixed(0)),
+            Column('executed / planned', 'torque_ratio', fixed(2)),
+            Column('RMS root x error [m]', 'rms_root_x_m', fixed(3)),
+            Column('final root x error [m]', 'final_root_x_error_m', fixed(3)),
+        ),
+        note='Over the env steps that start within the plan\'s duration; the plan\'s τ sampled '
+             'at the step starts.'),
     # docs/tracking.md: each shipped task tracked in MuJoCo with each mode
     'track_bench': Table(
         rows=(('', 'track_bench.json'),), label='task', expand=track_rows,

@@ -260,7 +260,8 @@ def test_curve_placement():
                                  curve)['inside_curve']
 
 
-def test_command_contract_labels_an_unconverged_plan(tmp_path, q0):
+def test_command_contract_labels_an_unconverged_plan_and_reuses_a_baseline_at_equal_seeds(
+        tmp_path, q0):
     m = mujoco.MjModel.from_xml_path(ce.xml_path())
     plan = ps.rollout_reference(m, q0, np.zeros(m.nv), gait_controls(12), frame_skip=5)
     plan_dir = tmp_path / 'plan'
@@ -289,6 +290,27 @@ def test_command_contract_labels_an_unconverged_plan(tmp_path, q0):
     again, _ = ce.evaluate_actions(best['actions'], best['seed'])
     assert again['env_reward'] == pytest.approx(best['env_reward'], abs=1e-12)
     assert os.path.exists(out / 'rollouts.npz')
+    # tracked by iLQR on the env's model at its 50 ms step (the default), planned torque beside
+    assert t['tracker'] == 'mpc' and best['mpc']['config']['frame_skip'] == 5
+    assert best['mpc']['solves'] == 10
+    (row,) = best['tracking_per_seed']
+    assert row['torque_planned'] > 0 and row['torque_ratio'] == pytest.approx(
+        row['torque_executed_during_plan'] / row['torque_planned'])
+
+    # the same baseline reused by a second run: identical runs, its origin recorded
+    again_dir = tmp_path / 'again'
+    hc.main(['--out', str(again_dir), '--plan', str(plan_dir / 'solution.npz'), '--seeds', '0',
+             '--sweep-noise', '0.5', '--sweep-ctrl', '', '--duration', '0.5',
+             '--baseline', str(out / 'cheetah.json'), '--no-figures'])
+    with open(again_dir / 'cheetah.json') as f:
+        b2 = json.load(f)['ps_baseline']
+    assert b2['reused_from'] == str(out / 'cheetah.json')
+    assert b2['actions'] == b['actions'] and b2['sweep'] == b['sweep']
+    # ... and refused for other seeds, since the comparison is at equal seeds
+    with pytest.raises(ValueError, match='this run asks for'):
+        hc.main(['--out', str(tmp_path / 'other'), '--plan', str(plan_dir / 'solution.npz'),
+                 '--seeds', '0,1', '--sweep-noise', '0.5', '--sweep-ctrl', '',
+                 '--duration', '0.5', '--baseline', str(out / 'cheetah.json'), '--no-figures'])
 
 
 def test_warm_start_is_the_cheapest_fall_free_run_near_the_goal():

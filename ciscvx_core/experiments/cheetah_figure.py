@@ -13,14 +13,18 @@ import numpy as np
 from . import cheetah_env as ce
 
 LABELS = {'ps_baseline': 'PS baseline (standalone reward)',
-          'ci_scvx_tracked': 'PS tracking CI-SCvx plan'}
+          'ci_scvx_tracked': 'CI-SCvx plan tracked'}
+TRACKERS = {'mpc': 'iLQR MPC', 'ps': 'PS'}
 COLORS = {'ps_baseline': '#d62728', 'ci_scvx_tracked': '#1f77b4'}
 
 
 def _label(name, result):
     lab = LABELS.get(name, name)
-    if name == 'ci_scvx_tracked' and not result['ci_scvx_tracked'].get('converged'):
-        lab += ' (NOT CONVERGED: best iterate)'
+    if name == 'ci_scvx_tracked':
+        t = result['ci_scvx_tracked']
+        lab += f' by {TRACKERS.get(t.get("tracker", "ps"), t.get("tracker"))}'
+        if not t.get('converged'):
+            lab += ' (NOT CONVERGED: best iterate)'
     return lab
 
 

@@ -277,14 +277,25 @@ def solve_plan(task_path, max_iterations=None, time_limit_s=None, init_rollout=N
     return info, res.plan
 
 
+SOLVE_INFO = 'ci_scvx_solve.json'     # the study's solve summary, beside ci_scvx_solution.npz
+
+
 def load_plan(npz_path):
-    """``(info, Plan)`` of a ``solution.npz`` (+ ``summary.json`` beside it for its status)."""
+    """``(info, Plan)`` of a ``solution.npz`` and, for its status, the ``summary.json`` of
+    ``ciscvx_core solve`` beside it, or this study's ``ci_scvx_solve.json`` (the solve info of
+    the run that wrote ``ci_scvx_solution.npz``)."""
     from ..io.outputs import read_npz
     plan = read_npz(npz_path)
-    summary = os.path.join(os.path.dirname(os.path.abspath(npz_path)), 'summary.json')
+    where = os.path.dirname(os.path.abspath(npz_path))
+    summary = os.path.join(where, 'summary.json')
     info = dict(status='unknown', valid=False, plan=os.path.abspath(npz_path),
-                message='no summary.json beside the plan: its status is unknown')
-    if os.path.exists(summary):
+                message=f'no summary.json or {SOLVE_INFO} beside the plan: its status is '
+                'unknown')
+    study = os.path.join(where, SOLVE_INFO)
+    if not os.path.exists(summary) and os.path.exists(study):
+        with open(study) as f:
+            info = dict(json.load(f), plan=os.path.abspath(npz_path))
+    elif os.path.exists(summary):
         with open(summary) as f:
             s = json.load(f)
         info.update(status=s.get('status', 'unknown'), valid=bool(s.get('valid', False)),
@@ -517,6 +528,8 @@ def main(argv=None):
                 distance_m=m0['distance_m'], torque_cost=m0['torque_cost'])
         from ..io.outputs import write_npz
         write_npz(plan, os.path.join(args.out, 'ci_scvx_solution.npz'))
+        with open(os.path.join(args.out, SOLVE_INFO), 'w') as f:
+            json.dump(plan_info, f, indent=1)
         log(f'  status {plan_info["status"]}: {plan_info["message"]}')
 
     # 3. tracking ----------------------------------------------------------------------------
@@ -542,7 +555,10 @@ def main(argv=None):
             first_seed=_improvement(head, ps_baseline),
             mean_over_seeds=_improvement(mean, ps_baseline['all_seeds']))
         body = dict(head, all_seeds=mean, on_baseline_curve=curve_placement,
-                    vs_ps_baseline=against_headline)
+                    vs_ps_baseline=against_headline,
+                    tracking_per_seed=[dict(seed=s, **{k: v for k, v in m['tracking'].items()
+                                                       if k != 'rms_qpos'})
+                                       for (m, _), s in zip(runs, seeds)])
         tracked = dict(status=plan_info['status'], valid=plan_info['valid'],
                        converged=plan_info['valid'], message=plan_info['message'],
                        solve=plan_info, seed=seeds[0], tracker=args.tracker)
