@@ -419,6 +419,23 @@ def cheetah_curve_rows(d):
     return [(f'{name} sweep', at) for name, at in body['on_baseline_curve'].items()]
 
 
+def cheetah_solve_rows(d):
+    """``cheetah.json``: the solve (iterations, seconds, planned torque) and the baseline run it
+    was warm-started from, beside the tracked plan's mean and the tracker's time per env step."""
+    t = d['ci_scvx_tracked']
+    body = t if t['converged'] else t['unconverged_best_iterate']
+    init = t['solve']['initialization']
+    warm = None
+    for r in d['ps_baseline']['sweep']['noise'] + d['ps_baseline']['sweep']['ctrl']:
+        if r['noise'] == init['noise'] and r['ctrl_weight'] == init['ctrl_weight']:
+            warm = next(p for p in r['per_seed'] if p['seed'] == init['seed'])
+    mean = body['all_seeds']
+    return [('`config/half_cheetah_flat.yaml`', dict(
+        solve=t['solve'], warm=warm, init=init, mean=mean, timing=body['timing'],
+        torque_vs_warm=mean['torque_cost'] / warm['torque_cost'] - 1.0,
+        reward_vs_warm=(mean['env_reward'] - warm['env_reward']) / abs(warm['env_reward'])))]
+
+
 def cheetah_seed_rows(d):
     """``cheetah.json``: per env seed, the tracked plan's executed against planned torque."""
     t = d['ci_scvx_tracked']
@@ -852,6 +869,25 @@ TABLES = {
         ),
         note='The baseline\'s mean curve interpolated linearly in distance at the tracked '
              'plan\'s mean distance; positive = the tracked plan better.'),
+    'cheetah_solve': Table(
+        rows=(('', 'cheetah.json'),), label='task', expand=cheetah_solve_rows,
+        command=CHEETAH_CMD,
+        columns=(
+            Column('status', 'solve.status', code),
+            Column('SCP iterations', 'solve.iterations', integer),
+            Column('solve [s]', 'solve.solve_time_s', fixed(0)),
+            Column('planned torque', 'solve.plan_torque_cost', fixed(0)),
+            Column('warm start: distance [m], torque, reward', lambda d: (
+                f"{d['warm']['distance_m']:.2f}, {d['warm']['torque_cost']:.0f}, "
+                f"{d['warm']['env_reward']:.1f}")),
+            Column('tracked (mean): torque, reward vs the warm start', lambda d: (
+                f"{100 * d['torque_vs_warm']:+.1f} %, {100 * d['reward_vs_warm']:+.1f} %")),
+            Column('iLQR ms per 50 ms env step (mean / max)', lambda d: (
+                f"{d['timing']['plan_ms_mean']:.1f} / {d['timing']['plan_ms_max']:.1f}")),
+        ),
+        note='The warm start: the baseline run picked by the rule of `pick_warm_start` '
+             '(`ci_scvx_tracked.solve.initialization`). Seconds of a 2-core machine running '
+             'two other jobs.'),
     'cheetah_seeds': Table(
         rows=(('', 'cheetah.json'),), label='env seed', expand=cheetah_seed_rows,
         command=CHEETAH_CMD,
