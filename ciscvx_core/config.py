@@ -213,6 +213,14 @@ _TABLE = (
         ('smooth_velocity', float, 0.015, (1e-9, 1.0), 'width of the smooth abs of the velocity '
          'residuals (lambda, restitution), times the velocity scale'),
         ('ramp', float, 1e-3, (1e-9, 1.0), 'width of the Huber ramp of the path constraints'),
+        ('swing_clearance', float, 0.0, (0.0, 0.2), 'minimum swing clearance h, m: a path '
+         'constraint (13) sd_i >= h tanh((v_t,i / swing_speed)^2) on every contact, so a foot '
+         'that moves along the terrain faster than about swing_speed is at least about h above '
+         'it while a stuck foot may touch it; adds one path state (0: off, the paper\'s '
+         'problem)'),
+        ('swing_speed', float, 0.1, (1e-3, 10.0), 'swing clearance: the tangential foot speed '
+         'v-bar, m/s, at which 76 % of swing_clearance is required (98 % at 1.5 v-bar, 0.5 % '
+         'at v-bar / 14)'),
         ('dilation_max', float, 1.0, (1.0, 1e3), 'upper bound of the dilation set S, times the '
          'nominal interval length'),
         ('complementarity_average', bool, True, None, 'true: the integral '

@@ -11,6 +11,11 @@ over one interval is O(1):
 * ``N^g = 2`` path-constraint states ``M^g |g(x, u)|_⌉`` (Huber ramp): non-penetration
   ``Σ_i ramp(-sd_i/L̄)`` and joint limits ``Σ_j ramp(θ_j - θ_j^max) + ramp(θ_j^min - θ_j)``;
   their increase over an interval is bounded by ε (eq. 13);
+* with the ``swing_clearance`` setting h > 0, a third path state (:func:`swing_integrand`),
+  the minimum swing clearance ``Σ_i ramp(g_i/L̄)``, ``g_i = h tanh((vᵗ_i/v̄)²) − sd_i``: a foot
+  moving along the terrain faster than about v̄ (``swing_speed``) must be about h above it, a
+  stuck foot may touch it. With h = 0 the state does not exist (``N^g = 2``, the paper's
+  problem, same layout);
 * one cost state, cumulative squared joint torques ``Σ_j τ_j² / C̄`` (objective 17a).
 
 Friction-cone, γ ≥ 0 and φⁿ ≥ 0 are convex in the first-order-hold coefficients, so they are
@@ -24,15 +29,22 @@ from .. import dynamics as dyn
 
 N_CC = 5            # integral cross-complementarity states per contact
 CC_PHI, CC_SD, CC_LAMBDA, CC_GAMMA, CC_RHO = range(N_CC)
-N_PATH = 2          # path-constraint states: penetration, joint limits
+N_PATH = 2          # path-constraint states of the paper: penetration, joint limits
+PATH_PENETRATION, PATH_JOINT_LIMITS, PATH_SWING = range(3)   # offsets in ``AugmentedLayout.path``
 
 
 @dataclass(frozen=True, eq=False)
 class AugmentedLayout:
-    """Index ranges in the augmented state ``x̃ = (q, v, y)``."""
+    """Index ranges in the augmented state ``x̃ = (q, v, y)``; ``swing``: the swing-clearance
+    path state exists (``n_path`` = 3, else 2)."""
 
     nq: int
     nc: int
+    swing: bool = False
+
+    @property
+    def n_path(self):
+        return N_PATH + int(bool(self.swing))
 
     @property
     def nx(self):
@@ -40,7 +52,7 @@ class AugmentedLayout:
 
     @property
     def ny(self):
-        return N_CC * self.nc + N_PATH + 1
+        return N_CC * self.nc + self.n_path + 1
 
     @property
     def nxt(self):
@@ -53,18 +65,40 @@ class AugmentedLayout:
 
     @property
     def path(self):
+        """Slice of the path-constraint states, ``(n_path,)`` in ``PATH_*`` order."""
         start = self.nx + N_CC * self.nc
-        return slice(start, start + N_PATH)
+        return slice(start, start + self.n_path)
 
     @property
     def cost(self):
         return self.nxt - 1
 
 
+def swing_saturation(vt, speed):
+    """σ(vᵗ) = tanh((vᵗ/v̄)²) ∈ [0, 1), ``vt (nc,)`` m/s, ``speed`` v̄ m/s: even and smooth,
+    σ(0) = σ'(0) = 0 (a stuck or barely slipping foot needs no clearance), 0.76 at v̄, 0.98 at
+    1.5 v̄."""
+    return jnp.tanh((vt / speed) ** 2)
+
+
+def swing_clearance_violation(sd, vt, clearance, speed):
+    """g_i = h σ(vᵗ_i) − sd_i (m), ``(nc,)``: positive where foot i is lower than the clearance
+    its tangential speed needs (``sd, vt (nc,)``, h = ``clearance`` m, v̄ = ``speed`` m/s)."""
+    return clearance * swing_saturation(vt, speed) - sd
+
+
+def swing_integrand(sc, sd, vt):
+    """The swing-clearance path integrand Σ_i ramp(g_i/L̄) (a scalar; eq. 13's M^g |g|_⌉),
+    ``sd, vt (nc,)``, h and v̄ from ``sc.swing_clearance``, ``sc.swing_speed``."""
+    g = swing_clearance_violation(sd, vt, sc.swing_clearance, sc.swing_speed)
+    return jnp.sum(dyn.smooth_ramp(g / sc.length, sc.ramp))
+
+
 def interval_integrands(model, terrain, sc, x, u):
     """Normalized integrands of the auxiliary system Ω(x, u) of eq. (12), ``(ny,)``.
 
-    ``x (nx,)`` state, ``u (nu,)`` control ``(τ, φ, γ)``.
+    ``x (nx,)`` state, ``u (nu,)`` control ``(τ, φ, γ)``. Order: the 5 nc cross-complementarity
+    integrands, penetration, joint limits, [swing clearance when ``sc.swing``], cost.
     """
     nq = model.nq
     q, v = x[:nq], x[nq:]
@@ -90,7 +124,8 @@ def interval_integrands(model, terrain, sc, x, u):
     else:
         lim = jnp.zeros(())
     cost = jnp.sum(tau ** 2) / sc.cost
-    return jnp.concatenate([cc, jnp.stack([pen, lim, cost])])
+    path = [pen, lim] + ([swing_integrand(sc, ck.sd, ck.vt)] if sc.swing else [])
+    return jnp.concatenate([cc, jnp.stack(path + [cost])])
 
 
 def augmented_rhs(model, terrain, sc, xt, u):

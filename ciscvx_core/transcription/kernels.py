@@ -29,8 +29,15 @@ class TracedTerrain:
 
 
 def _bind(model, kind, sc, params):
+    """The traced terrain and scales of ``params``: t_nominal and, when the swing-clearance
+    state exists (``sc.swing``, structural), its clearance and speed (a goal may change them
+    without a recompile)."""
     terrain = TracedTerrain(kind, params['amplitude'], params['wavelength'])
-    return terrain, replace(sc, t_nominal=params['t_nominal'])
+    traced = dict(t_nominal=params['t_nominal'])
+    if sc.swing:
+        traced.update(swing_clearance=params['swing_clearance'],
+                      swing_speed=params['swing_speed'])
+    return terrain, replace(sc, **traced)
 
 
 def _foh_points(u0, u1, substeps):
@@ -67,7 +74,7 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
     """
     terrain, sc = _bind(model, kind, sc, params)
     nq, nx, nc = model.nq, model.nx, model.n_contacts
-    aug = AugmentedLayout(nq, nc)
+    aug = AugmentedLayout(nq, nc, sc.swing)
     rhs = partial(augmented_rhs, model, terrain, sc)
 
     def one_interval(x0, u0, u1, s):
@@ -195,7 +202,8 @@ def pointwise(model, kind, sc, seg_local, params, q, v, u):
 
 def verification_points(model, kind, sc, params, X, U):
     """Per point of a dense grid ``X (..., nx̃)``, ``U (..., nu)``: joint drift, sd, φⁿ, λ, γ,
-    ρ and the friction-cone margin |φᵗ| − μφⁿ (each ``(..., nc)`` or scalar)."""
+    ρ, the friction-cone margin |φᵗ| − μφⁿ and the tangential velocity vᵗ (each ``(..., nc)``
+    or scalar)."""
     terrain, sc = _bind(model, kind, sc, params)
     nq, nx = model.nq, model.nx
     h_f = sc.smooth * sc.force
@@ -208,7 +216,8 @@ def verification_points(model, kind, sc, params, X, U):
         rho = dyn.rho_c(phi[:, 0], phi[:, 1], model.mu, h_f)
         drift = (jnp.max(jnp.abs(dyn.joint_constraints(model, q))) if model.n_joints
                  else jnp.zeros(()))
-        return drift, ck.sd, phi[:, 1], lam, gamma, rho, jnp.abs(phi[:, 0]) - model.mu * phi[:, 1]
+        cone = jnp.abs(phi[:, 0]) - model.mu * phi[:, 1]
+        return drift, ck.sd, phi[:, 1], lam, gamma, rho, cone, ck.vt
     flat = X.reshape((-1, X.shape[-1])), U.reshape((-1, U.shape[-1]))
     out = jax.vmap(point)(*flat)
     return tuple(o.reshape(X.shape[:-1] + o.shape[1:]) for o in out)
@@ -258,9 +267,11 @@ def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True,
     reference). ``stance_substeps``: the RK substeps of the stance rows' points (0: ``substeps``).
     """
     stance_substeps = int(stance_substeps) or int(substeps)
-    key = (id(model), kind, sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, int(substeps),
-           int(verify_substeps), bool(cc_average), float(weight_lambda), float(lambda_switch),
-           int(endpoints), bool(stance), int(order), stance_substeps if stance else 0)
+    # sc.swing (the swing-clearance state) changes the graph; its h and v̄ are traced params
+    key = (id(model), kind, sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, bool(sc.swing),
+           int(substeps), int(verify_substeps), bool(cc_average), float(weight_lambda),
+           float(lambda_switch), int(endpoints), bool(stance), int(order),
+           stance_substeps if stance else 0)
     with _LOCK:
         k = _CACHE.get(key)
         if k is None:

@@ -22,7 +22,8 @@ Constraint groups and the equation each implements:
 * ``theta``      (17f) Θ^δ: (6b)–(6e) relaxed by (16), linearized, penalized
 * ``psi``        (17c) integral cross-complementarity (11) relaxed by (16), linearized, penalized
 * ``cc_nonneg``  (16)  the integrals of each complementarity pair are ≥ 0 (linear, hard)
-* ``path``       (13)  Δyᵍ ≤ ε per interval (linear, hard)
+* ``path``       (13)  Δyᵍ ≤ ε per interval (linear, hard): penetration, joint limits and, with
+  ``swing_clearance`` > 0, the minimum swing clearance (``augmented.swing_integrand``)
 * ``initial``, ``goal`` (17g) boundary states; the goal is given in MuJoCo qpos (nonlinear in
   maximal coordinates), so it is linearized and penalized
 * ``horizon``    final-time bounds Σ Sₖ ∈ [t_min, t_max] (linear, hard)
@@ -70,11 +71,13 @@ class CitoProblem:
         self.terrain = task.terrain
         N = self.N = int(settings.nodes)
         nq, nx, nc, nu = model.nq, model.nx, model.n_contacts, model.nu
-        self.aug = aug = AugmentedLayout(nq, nc)
-        nxt = aug.nxt
         self.scales = sc = task_scales(model, task, N, smooth=settings.smooth,
                                        smooth_velocity=settings.smooth_velocity,
-                                       ramp=settings.ramp)
+                                       ramp=settings.ramp,
+                                       swing_clearance=settings.swing_clearance,
+                                       swing_speed=settings.swing_speed)
+        self.aug = aug = AugmentedLayout(nq, nc, sc.swing)
+        nxt = aug.nxt
         self.x_init = np.concatenate(dyn.from_mujoco(model, task.initial_qpos,
                                                      task.initial_qvel)).astype(float)
         mask_q = (~np.isnan(task.goal_qpos)).astype(float)
@@ -87,6 +90,9 @@ class CitoProblem:
                            cc_eps=float(settings.eps_path),
                            stance_eps=float(settings.refine_slip),
                            stance_lift=float(settings.refine_lift))
+        if sc.swing:       # traced values of the swing-clearance state (kernels._bind)
+            self.params.update(swing_clearance=float(sc.swing_clearance),
+                               swing_speed=float(sc.swing_speed))
         self.stance = modes is not None
         self.modes = ModeFix.free(N - 1, nc) if modes is None else modes
         if self.modes.contact.shape != (N - 1, nc):

@@ -21,14 +21,22 @@ class Scales:
     smooth: float      # width of the smooth norm/abs of forces and impulses (times F̄, Φ̄)
     smooth_velocity: float  # width of the smooth abs of velocity residuals λ, (6c) (times V̄)
     ramp: float        # dimensionless width of the Huber ramp of the path constraints
+    # minimum swing clearance (``augmented.swing_integrand``): ``swing`` is structural (one more
+    # path state, part of the kernel key); the clearance h (m) and speed v̄ (m/s) are the values
+    # of the problem's ``params`` (traced, ``kernels._bind``), stored here for the host side
+    swing: bool = False
+    swing_clearance: float = 0.0
+    swing_speed: float = 1.0
 
     @property
     def angular_velocity(self):
         return self.velocity / self.length
 
 
-def task_scales(model, task, nodes, smooth=1e-2, smooth_velocity=5e-2, ramp=1e-3):
-    """Scales from the robot's mass, size and gravity and the task's horizon."""
+def task_scales(model, task, nodes, smooth=1e-2, smooth_velocity=5e-2, ramp=1e-3,
+                swing_clearance=0.0, swing_speed=1.0):
+    """Scales from the robot's mass, size and gravity and the task's horizon; a
+    ``swing_clearance`` > 0 (m) switches the swing-clearance path state on."""
     mass = float(np.sum(model.link_mass))
     g = float(np.linalg.norm(model.gravity)) or 9.81
     # Size: the largest distance from the root COM to a contact point in the default pose
@@ -43,4 +51,6 @@ def task_scales(model, task, nodes, smooth=1e-2, smooth_velocity=5e-2, ramp=1e-3
     t_nominal = 0.5 * (task.t_min + task.t_max) / (nodes - 1)
     return Scales(length=length, velocity=velocity, force=mass * g, impulse=mass * velocity,
                   torque=torque, cost=float(np.sum(torque ** 2)), t_nominal=t_nominal,
-                  smooth=smooth, smooth_velocity=smooth_velocity, ramp=ramp)
+                  smooth=smooth, smooth_velocity=smooth_velocity, ramp=ramp,
+                  swing=float(swing_clearance) > 0.0, swing_clearance=float(swing_clearance),
+                  swing_speed=float(swing_speed))

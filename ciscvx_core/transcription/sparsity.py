@@ -21,7 +21,8 @@ Dependency facts used throughout (planar maximal coordinates, constant M):
 * the integrands of y (``augmented.py``): per contact ``φⁿ/F̄`` (φⁿ_i), ``sd/L̄``, ``|λ|~`` with
   ``λ = vᵗ + γ φᵗ/√(φᵗ² + h²)`` (vᵗ, φᵗ_i, γ_i), ``γ/V̄`` (γ_i), ``ρ/F̄`` (φᵗ_i, φⁿ_i); the
   penetration state (all signed distances), the joint-limit state (the pitches of limited joints;
-  identically zero without limits) and the cost state (τ). Nothing depends on y.
+  identically zero without limits), the swing-clearance state when it exists (every contact's
+  sd and vᵗ) and the cost state (τ). Nothing depends on y.
 
 The state-transition pattern of an RK interval is then the reflexive-transitive closure of the
 continuous-time dependency graph of ``x̃̇ = s (f, Ω/T̄)`` (any number of explicit RK stages, RK4's
@@ -33,7 +34,8 @@ import dataclasses
 import numpy as np
 
 from ..canonical import Term
-from .augmented import CC_GAMMA, CC_LAMBDA, CC_PHI, CC_RHO, CC_SD, N_CC, AugmentedLayout
+from .augmented import (CC_GAMMA, CC_LAMBDA, CC_PHI, CC_RHO, CC_SD, N_CC, PATH_JOINT_LIMITS,
+                        PATH_PENETRATION, PATH_SWING, AugmentedLayout)
 from .nodes import (PSI_LAMBDA, PSI_PAIRS, PSI_RHO, PSI_ROWS, PSI_SD, THETA_CONE,
                     THETA_NONPENETRATION, THETA_RESTITUTION, THETA_ROWS, THETA_SD, THETA_SLIP,
                     endpoint_pair_count)
@@ -167,9 +169,14 @@ def rhs_dependencies(model, aug, terrain_kind='sinusoid'):
         Fu[base + CC_LAMBDA, [ix.phi_t(i), ix.gamma(i)]] = True
         Fu[base + CC_GAMMA, ix.gamma(i)] = True
         Fu[base + CC_RHO, [ix.phi_t(i), ix.phi_n(i)]] = True
-    pen, lim = aug.path.start, aug.path.start + 1
+    pen, lim = aug.path.start + PATH_PENETRATION, aug.path.start + PATH_JOINT_LIMITS
     for i in range(nc):
         Fx[pen, ix.sd_q(i)] = True
+    if aug.swing:           # Σ_i ramp((h σ(vᵗ_i) − sd_i)/L̄)
+        sw = aug.path.start + PATH_SWING
+        for i in range(nc):
+            q, v = ix.vel_cols(i, 't')
+            Fx[sw, ix.sd_q(i) + q + [nq + c for c in v]] = True
     lp = ix.limited_pitches()
     if lp:
         Fx[lim, lp] = True

@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import dynamics as dyn
 from ..plan import Plan
-from .augmented import CC_GAMMA, CC_PHI, N_CC
+from .augmented import CC_GAMMA, CC_PHI, N_CC, swing_clearance_violation
 
 
 def _dense(problem, sol, fine=False):
@@ -135,9 +135,20 @@ class Verification:
     # i.e. tangential motion not explained by maximum dissipation.
     max_loaded_lift: float = 0.0
     max_loaded_slip: float = 0.0
+    # Minimum swing clearance (only with the ``swing_clearance`` setting h > 0; None and left
+    # out of ``as_dict`` otherwise): the largest g = h tanh((vᵗ/v̄)²) − sd over the fine grid
+    # (m, gated by tol_penetration: the swing constraint sd ≥ h σ generalizes sd ≥ 0), and the
+    # lowest sd of a contact point moving along the terrain faster than v̄ (m, reported; None
+    # when no point does).
+    max_swing_violation: float = None
+    min_swing_clearance: float = None
 
     def as_dict(self):
-        return asdict(self)
+        d = asdict(self)
+        if self.max_swing_violation is None:     # the setting is off: the paper's figures only
+            d.pop('max_swing_violation')
+            d.pop('min_swing_clearance')
+        return d
 
 
 def verify(problem, sol):
@@ -149,7 +160,7 @@ def verify(problem, sol):
     nq, nx = model.nq, model.nx
     xs, us = _dense(problem, sol, fine=True)
     defect = (xs[:, -1, :nx] - sol['Xm'][1:, :nx]) * problem.xt_row_scale[:nx]
-    drift, sd, phin, lam, gamma, rho, cone = (
+    drift, sd, phin, lam, gamma, rho, cone, vt = (
         np.asarray(a) for a in problem.kernels.verification_points(problem.params, xs, us))
     pen = float(max(0.0, -sd.min()))
     # cross-complementarity (8): for each interval, (max a)·(max b) over the interval
@@ -173,8 +184,15 @@ def verify(problem, sol):
     tols = dict(max_shooting_defect=s.tol_defect, max_joint_drift=s.tol_joint_drift,
                 max_penetration=s.tol_penetration, max_complementarity=s.tol_complementarity,
                 max_friction_cone=s.tol_friction_cone * sc.force, goal_distance=s.tol_goal)
+    swing = {}
+    if sc.swing:
+        g = np.asarray(swing_clearance_violation(sd, vt, sc.swing_clearance, sc.swing_speed))
+        figures['max_swing_violation'] = float(max(0.0, g.max()))
+        tols['max_swing_violation'] = s.tol_penetration
+        fast = np.abs(vt) >= sc.swing_speed
+        swing['min_swing_clearance'] = float(sd[fast].min()) if fast.any() else None
     failed = [f'{k} = {v:.3g} > {tols[k]:.3g}' for k, v in figures.items()
               if not np.isfinite(v) or v > tols[k]]
     report = 'all continuous-time checks passed' if not failed else '; '.join(failed)
     return Verification(passed=not failed, report=report, max_loaded_lift=max(lift, 0.0),
-                        max_loaded_slip=slip, **figures)
+                        max_loaded_slip=slip, **figures, **swing)
