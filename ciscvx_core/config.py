@@ -216,9 +216,10 @@ _TABLE = (
         ('swing_clearance', float, 0.0, (0.0, 0.2), 'minimum swing clearance h, m: a path '
          'constraint (13) sd_i >= h tanh((v_t,i / swing_speed)^2) on every contact, so a foot '
          'that moves along the terrain faster than about swing_speed is at least about h above '
-         'it while a stuck foot may touch it; adds one path state (0: off, the paper\'s '
-         'problem)'),
-        ('swing_speed', float, 0.1, (1e-3, 10.0), 'swing clearance: the tangential foot speed '
+         'it while a stuck foot may touch it; adds one path state and the same inequality at '
+         'both ends of every interval, so touchdowns and lift-offs are slow along the terrain '
+         '(0: off, the paper\'s problem)'),
+        ('swing_speed', float, 0.3, (1e-3, 10.0), 'swing clearance: the tangential foot speed '
          'v-bar, m/s, at which 76 % of swing_clearance is required (98 % at 1.5 v-bar, 0.5 % '
          'at v-bar / 14)'),
         ('dilation_max', float, 1.0, (1.0, 1e3), 'upper bound of the dilation set S, times the '

@@ -161,6 +161,21 @@ def track_default_rows(d):
     return [(label, r) for label, r in track_rows(d) if r['mode'] == 'mpc']
 
 
+def swing_rows(d):
+    """``swing_clearance.json``: one row per task and clearance h, labelled by the task file's
+    stem; the tracking figures flattened (``None`` for a plan that was not valid)."""
+    out = []
+    for r in d['rows']:
+        t = r.get('track') or {}
+        out.append((f"`{os.path.splitext(os.path.basename(r['task']))[0]}`",
+                    {**r, **{f'track_{k}': v for k, v in t.items()}}))
+    return out
+
+
+def mm_or_dash(v):
+    return '–' if v is None else f'{1e3 * v:.1f}'
+
+
 def exploration_track_rows(d):
     """``track_exploration.json``: one row per replay, labelled by the task file's stem."""
     return [(f"`{os.path.splitext(os.path.basename(r['task']))[0]}`", r) for r in d['rows']]
@@ -900,6 +915,33 @@ TABLES = {
         ),
         note='Over the env steps that start within the plan\'s duration; the plan\'s τ sampled '
              'at the step starts.'),
+    # docs/tracking.md: the minimum swing clearance (a path constraint) on and off
+    'swing_clearance': Table(
+        rows=(('', 'swing_clearance.json'),), label='task', expand=swing_rows,
+        command='python -m benchmarks.swing_clearance --json FILE --clearances 0 0.002 0.005',
+        columns=(
+            Column('h [mm]', 'swing_clearance', scaled(1e3, 0)),
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('solve [s]', 'solve_time_s', fixed(1)),
+            Column('torque cost [N²m²s]', 'torque_cost', fixed(1)),
+            Column('lowest fast unloaded foot [mm]', 'min_fast_clearance_m', mm_or_dash),
+            Column('fastest unloaded foot within 5 mm [m/s]', 'max_scuff_speed_m_s', fixed(2)),
+            Column('lowest flight apex [mm]', 'flight_apex_min_m', mm_or_dash),
+            Column('tracked: final root error [cm]', lambda d: (
+                '–' if d.get('track_final_root_error_m') is None
+                else f"{100 * d['track_final_root_error_m']:.2f}")),
+            Column('tracked: max root error [cm]', lambda d: (
+                '–' if d.get('track_max_root_error_m') is None
+                else f"{100 * d['track_max_root_error_m']:.2f}")),
+            Column('tracked: executed / planned torque', lambda d: (
+                '–' if d.get('track_torque_ratio') is None
+                else f"{d['track_torque_ratio']:.2f}")),
+        ),
+        note='Fast: moving along the terrain at v̄ = `swing_speed` or more; unloaded: normal '
+             'force below 1 % of the weight. Tracked with the default controller (`mpc`) on '
+             'the MJCF, as `ciscvx_core track` does; – where the plan was not valid. Seconds '
+             'of a 2-core machine running another job.'),
     # docs/tracking.md: each shipped task tracked in MuJoCo with each mode
     'track_bench': Table(
         rows=(('', 'track_bench.json'),), label='task', expand=track_rows,

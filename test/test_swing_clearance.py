@@ -25,7 +25,7 @@ from ciscvx_core.transcription.trajectory import verify
 
 TASK = os.path.join(os.path.dirname(__file__), '..', 'config', 'monopod_reduced.yaml')
 SMALL = dict(nodes=4, substeps=3, verify_substeps=12, max_iterations=3)
-H, VBAR = 0.01, 0.1
+H, VBAR = 0.002, 0.3
 
 
 def _small_problem(**overrides):
@@ -50,8 +50,9 @@ def test_integrand_zero_when_stuck_positive_when_sliding_zero_when_high(on):
     def integrand(sd, vt):
         return float(swing_integrand(sc, jnp.array([sd]), jnp.array([vt])))
     assert integrand(0.0, 0.0) == 0.0                     # stance: stuck on the ground
-    assert integrand(0.0, 1e-3) < 1e-9                    # a creeping stance foot: negligible
     slide = integrand(0.0, 2 * VBAR)                      # sliding at ground level
+    # a creeping stance foot (1 mm/s): g = h 1e-4, inside the ramp's quadratic part
+    assert 0.0 < integrand(0.0, 1e-3) < 1e-6 * slide
     # g = h tanh(4) ≈ h, beyond the ramp's width: ramp(g/L̄) = g/L̄ − w/2
     g = H * np.tanh(4.0)
     assert slide == pytest.approx(g / sc.length - 0.5 * sc.ramp, rel=1e-9)
@@ -116,6 +117,47 @@ def test_swing_state_jacobian_matches_central_differences(on):
         assert np.abs(fd - pred).max() <= 1e-6 * np.abs(fd).max()
 
 
+def test_swing_node_rows_and_their_jacobian_match_central_differences(on):
+    """The ``swing`` rows g/L̄ at both ends of each interval: their value at an iterate whose
+    links all slide at 0.5 m/s on the ground is h σ(0.5)/L̄ (sd = 0), and their Jacobian matches
+    central differences of the linearization's values."""
+    p = on
+    rng = np.random.default_rng(5)
+    b = p.layout.unpack(p.initial_guess())
+    nq, nx, nc = p.model.nq, p.model.nx, p.model.n_contacts
+    for blk in ('Xp', 'Xm'):
+        b[blk][:, nq:nx] = 0.0
+        b[blk][:, nq:nx:3] = 0.5
+    z0 = p.layout.pack(b)
+    sw = p.linearize(z0, 0.05).data['swing']
+    assert sw.value.shape == (p.N - 1, 2 * nc)
+    # the same rows from the contact kinematics of each end state, written out
+    from ciscvx_core import dynamics as dyn
+    ends = np.concatenate([b['Xp'][:-1, None, :nx], b['Xm'][1:, None, :nx]], axis=1)
+    want = np.zeros_like(sw.value)
+    for k in range(p.N - 1):
+        for e in range(2):
+            x = ends[k, e]
+            ck = dyn.contact_kinematics(p.model, p.terrain, x[:nq], x[nq:])
+            sd, vt = np.asarray(ck.sd), np.asarray(ck.vt)
+            assert np.all(np.abs(vt) > VBAR)              # sliding fast: σ near 1
+            want[k, e * nc:(e + 1) * nc] = (H * np.tanh((vt / VBAR) ** 2) - sd) / p.scales.length
+    assert np.allclose(sw.value, want, rtol=1e-9, atol=1e-12)
+    assert (sw.value > 0.5 * H / p.scales.length).any()  # some end violates it by more than h/2
+    z = z0 + 1e-3 * p.layout.scale * rng.standard_normal(p.layout.n)
+    lin = p.linearize(z, 0.05)
+    group = {g.name: g for g in p.groups}['swing']
+    for _ in range(3):
+        dz = rng.standard_normal(p.layout.n) * p.layout.scale
+        h = 1e-6
+        fd = (p.linearize(z + h * dz, 0.05).data['swing'].value
+              - p.linearize(z - h * dz, 0.05).data['swing'].value) / (2 * h)
+        pred = sum(np.einsum('krw,kw->kr', lin.data['swing'].jac[i], dz[t.cols])
+                   for i, t in enumerate(group.terms))
+        assert np.abs(fd).max() > 0
+        assert np.abs(fd - pred).max() <= 1e-6 * np.abs(fd).max()
+
+
 def test_swing_state_jacobian_stays_inside_its_sparsity_pattern(on):
     p = on
     pats = group_patterns(p)
@@ -123,9 +165,11 @@ def test_swing_state_jacobian_stays_inside_its_sparsity_pattern(on):
     for _ in range(2):
         z = p.initial_guess() + 0.05 * p.layout.scale * rng.standard_normal(p.layout.n)
         lin = p.linearize(z, 0.05)
-        for t, pat in pats['dynamics'].items():
-            J = np.broadcast_to(lin.data['dynamics'].jac[t], (p.N - 1,) + pat.shape)
-            assert not ((J != 0) & ~pat).any(), t
+        for name in ('dynamics', 'swing'):
+            for t, pat in pats[name].items():
+                J = np.broadcast_to(lin.data[name].jac[t], (p.N - 1,) + pat.shape)
+                assert not ((J != 0) & ~pat).any(), (name, t)
+                assert (J != 0).any(), (name, t)
     row = p.aug.path.start + PATH_SWING
     # the swing row of ∂x̃₁/∂x̃₀ sees the foot's link pose and velocity, not the other y
     A = pats['dynamics'][0]
@@ -148,9 +192,10 @@ def test_verification_reports_and_gates_the_clearance(on):
         v = verify(prob, b)
         d = v.as_dict()
         if gated:
-            assert v.max_swing_violation == pytest.approx(H * np.tanh(25.0), abs=1e-3)
+            need = H * np.tanh((0.5 / VBAR) ** 2)
+            assert v.max_swing_violation == pytest.approx(need, rel=0.05)
             assert 'max_swing_violation' in v.report and not v.passed
-            assert v.min_swing_clearance == pytest.approx(0.0, abs=1e-3)
+            assert v.min_swing_clearance == pytest.approx(0.0, abs=2e-4)
             assert 'min_swing_clearance' in d
         else:
             assert v.max_swing_violation is None and 'max_swing_violation' not in d

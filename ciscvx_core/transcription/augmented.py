@@ -94,6 +94,18 @@ def swing_integrand(sc, sd, vt):
     return jnp.sum(dyn.smooth_ramp(g / sc.length, sc.ramp))
 
 
+def swing_node_rows(model, terrain, sc, x):
+    """The minimum swing clearance at one state, ``(nc,)``: g_i/L̄ ≤ 0 with
+    g_i = h σ(vᵗ_i) − sd_i (``x (nx,)`` the physical state). Imposed pointwise at both ends of
+    every interval (``problem.py``'s ``swing`` group): the path integral (13) over an interval
+    bounds only the integral of the violation, which leaves a foot free to reach the ground at
+    a touchdown (the pre-impact state x⁻ of a node) sliding fast; these rows require the
+    landing and the lift-off themselves to be slow along the terrain."""
+    ck = dyn.contact_kinematics(model, terrain, x[:model.nq], x[model.nq:])
+    return swing_clearance_violation(ck.sd, ck.vt, sc.swing_clearance,
+                                     sc.swing_speed) / sc.length
+
+
 def interval_integrands(model, terrain, sc, x, u):
     """Normalized integrands of the auxiliary system Ω(x, u) of eq. (12), ``(ny,)``.
 

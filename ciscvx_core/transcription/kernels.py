@@ -16,7 +16,8 @@ import jax.numpy as jnp
 from .. import dynamics as dyn
 from ..dynamics.integrator import interval_sensitivities, rk_foh, rk_foh_trajectory
 from . import nodes
-from .augmented import N_CC, AugmentedLayout, augmented_rhs, interval_integrands
+from .augmented import (N_CC, AugmentedLayout, augmented_rhs, interval_integrands,
+                        swing_node_rows)
 
 
 @dataclass(frozen=True)
@@ -121,6 +122,15 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
         xs_, u01_, xe_ = Xp[:-1, :nx], U.reshape(U.shape[0], 2 * nu), Xm[1:, :nx]
         jen = jax.vmap(jax.jacfwd(ends, argnums=(0, 1, 2)))(xs_, u01_, xe_)
         out['endpoints'] = _group(jax.vmap(ends)(xs_, u01_, xe_), *jen)
+
+    if sc.swing:
+        def swing_ends(xs, xe):
+            return jnp.concatenate([swing_node_rows(model, terrain, sc, xs),
+                                    swing_node_rows(model, terrain, sc, xe)])
+
+        xs_, xe_ = Xp[:-1, :nx], Xm[1:, :nx]
+        jsw = jax.vmap(jax.jacfwd(swing_ends, argnums=(0, 1)))(xs_, xe_)
+        out['swing'] = _group(jax.vmap(swing_ends)(xs_, xe_), *jsw)
 
     if stance:
         h_f = sc.smooth * sc.force

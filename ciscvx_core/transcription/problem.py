@@ -24,6 +24,8 @@ Constraint groups and the equation each implements:
 * ``cc_nonneg``  (16)  the integrals of each complementarity pair are ≥ 0 (linear, hard)
 * ``path``       (13)  Δyᵍ ≤ ε per interval (linear, hard): penetration, joint limits and, with
   ``swing_clearance`` > 0, the minimum swing clearance (``augmented.swing_integrand``)
+* ``swing``      with ``swing_clearance`` > 0: the clearance at both ends of each interval
+  (``augmented.swing_node_rows``, linearized, penalized)
 * ``initial``, ``goal`` (17g) boundary states; the goal is given in MuJoCo qpos (nonlinear in
   maximal coordinates), so it is linearized and penalized
 * ``horizon``    final-time bounds Σ Sₖ ∈ [t_min, t_max] (linear, hard)
@@ -162,6 +164,11 @@ class CitoProblem:
             groups.append(LinearizedInequality(
                 'stance', N - 1, rows, (iXp[:-1, :nx], iU.reshape(N - 1, 2 * nu), iS[:, None]),
                 row_scale=settings.row_scale_complementarity))
+        if sc.swing:
+            # the minimum swing clearance pointwise at both ends of each interval
+            # (``augmented.swing_node_rows``); between them the path integral (13) holds it
+            groups.append(LinearizedInequality(
+                'swing', N - 1, 2 * nc, (iXp[:-1, :nx], iXm[1:, :nx])))
         eye = np.eye(ncc)
         groups.append(LinearInequality(
             'cc_nonneg', N - 1, ncc, (iXm[1:, aug.cc], iXp[:-1, aug.cc]),

@@ -338,6 +338,23 @@ def identity_pattern(n, n_terms):
     return {t: np.eye(int(n), dtype=bool) for t in range(n_terms)}
 
 
+def swing_pattern(model, terrain_kind='sinusoid'):
+    """``swing`` group (``augmented.swing_node_rows``, one row per contact at the interval's
+    start, then one per contact at its end): terms (q, v) at Xp[k] and (q, v) at Xm[k+1];
+    contact i's row at one end sees sd (its link's pose) and vᵗ (its link's pose and velocity)
+    at that end."""
+    ix = _Index(model, terrain_kind)
+    nq, nc = ix.nq, ix.nc
+    t0 = np.zeros((2 * nc, 2 * nq), bool)
+    t1 = np.zeros((2 * nc, 2 * nq), bool)
+    for i in range(nc):
+        qt, vt = ix.vel_cols(i, 't')
+        cols = ix.sd_q(i) + qt + [nq + c for c in vt]
+        t0[i, cols] = True
+        t1[nc + i, cols] = True
+    return {0: t0, 1: t1}
+
+
 def group_patterns(problem):
     """``{group name: {term index: pattern}}`` for the term groups of a ``CitoProblem``.
 
@@ -361,6 +378,7 @@ def group_patterns(problem):
         'psi': psi_pattern(nc, with_dilation=psi_terms == 3, cc_average=cc_average),
         'endpoints': endpoints_pattern(
             model, kind, endpoint_pair_count(problem.settings.complementarity_endpoints) == 3),
+        'swing': swing_pattern(model, kind),
         'cc_nonneg': identity_pattern(N_CC * nc, 2),
         'path': identity_pattern(aug.path.stop - aug.path.start, 2),
         'initial': identity_pattern(aug.nxt, 1),
