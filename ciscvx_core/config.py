@@ -205,6 +205,16 @@ _TABLE = (
          'the start carry the weight over the first interval (normal force m g shared, no '
          'tangential force) and the first node has no impulse, instead of the sampled ones '
          '(false: Sec. VI\'s samples everywhere)'),
+        ('guess_start_static', bool, False, None, 'naive guess: the first interval holds '
+         'the start pose at rest, its joint torques and the forces of the contacts on the '
+         'ground those of static balance (least-squares accelerations at v = 0, in the '
+         'friction cone) at both ends, and the first node has no impulse, instead of zero '
+         "torques and the sampled forces (false: Sec. VI's guess)"),
+        ('start_no_impulse', bool, False, None, 'a start at rest (initial qvel zero) has '
+         'no impact: the first node\'s impulses and impulse multipliers are fixed at zero '
+         '(the unique solution of the impact conditions (6) at v- = 0), so the relaxation '
+         'cannot launch the robot from the fixed start (false: they are free, the literal '
+         'rule)'),
         ('friction', float, 1.0, (0.0, 10.0), 'friction coefficient mu of every contact'),
         ('restitution', float, 0.0, (0.0, 1.0), 'coefficient of restitution of every contact '
          '(6c)'),

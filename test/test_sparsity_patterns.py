@@ -28,10 +28,11 @@ CASES = [('monopod', 'flat', {}), ('monopod', 'sinusoid', {}), ('biped', 'flat',
          ('monopod', 'sinusoid', dict(complementarity_endpoints=1)),
          ('biped', 'flat', dict(complementarity_endpoints=1)),
          ('biped', 'sinusoid', dict(complementarity_endpoints=2)),
-         ('biped', 'sinusoid', dict(integrator_order=5, substeps=5))]
+         ('biped', 'sinusoid', dict(integrator_order=5, substeps=5)),
+         ('monopod', 'flat', dict(start_no_impulse=True, guess_start_static=True))]
 # upper bounds of the kept fraction per group (all terms together): not trivially dense
 MAX_KEPT = dict(dynamics=0.45, impact=0.75, continuity=0.1, theta=0.3, psi=0.5, cc_nonneg=0.25,
-                path=0.5, initial=0.1, goal=0.1, endpoints=0.6)
+                path=0.5, initial=0.1, goal=0.1, endpoints=0.6, start_impulse=0.34)
 
 
 def _problem(robot, kind, overrides):

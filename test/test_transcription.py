@@ -244,3 +244,71 @@ def test_initial_guess_with_start_load_holds_the_weight_on_the_first_interval(sm
     assert np.all(phi[..., 0] == 0.0) and np.all(b['Phi'][0] == 0.0)
     np.testing.assert_array_equal(b['U'][1:], a['U'][1:])
     np.testing.assert_array_equal(b['Phi'][1:], a['Phi'][1:])
+
+
+def test_start_no_impulse_holds_the_first_node_without_impulse(small):
+    """``start_no_impulse``: off, the literal layout (no ``start_impulse`` group, the first
+    node's impulses free); on, with the start at rest, the hard rows fix the first node's
+    impulses and impulse multipliers at zero in the guess and in the solved iterate (a solve cut
+    at 3 iterations), and they are the only change; a start that moves keeps the literal
+    problem."""
+    settings, model, p = small
+    names = [g.name for g in p.groups]
+    assert 'start_impulse' not in names and not p.start_at_rest
+    on = build_problem(p.task, settings.replace(start_no_impulse=True), model)
+    assert on.start_at_rest and on.layout.n == p.layout.n
+    assert [g.name for g in on.groups if g.name != 'start_impulse'] == names
+    g = {g.name: g for g in on.groups}['start_impulse']
+    idx, nc = on.idx, model.n_contacts
+    assert sorted(g.terms[0].cols[0].tolist()) == sorted(
+        idx['Phi'][0].reshape(-1).tolist() + idx['Gam'][0].tolist())
+    assert g.r == 3 * nc
+    assert np.all(on.layout.unpack(on.initial_guess())['Phi'][0] == 0.0)
+    assert np.any(p.layout.unpack(p.initial_guess())['Phi'][0] != 0.0), 'sampled when off'
+    # one subproblem from an iterate whose first node has an impulse and a multiplier
+    b = p.layout.unpack(p.initial_guess())
+    b['Gam'][0] = on.scales.velocity
+    z0 = on.layout.pack(b)
+    s = on.settings
+    lin = on.linearize(z0, s.delta0)
+    sub = on.subproblem()
+    sub.update(z0, lin.data, lin.objective, s.w_px, s.w_ep)
+    res = sub.solve()
+    assert res.ok, res.message
+    z = on.layout.unpack(np.asarray(res.z))
+    assert np.abs(z['Phi'][0]).max() <= 1e-7 * on.scales.impulse
+    assert np.abs(z['Gam'][0]).max() <= 1e-7 * on.scales.velocity
+    result = solve(on.task, settings.replace(start_no_impulse=True), model=model)
+    assert np.abs(result.plan.contact_impulse[0]).max() <= 1e-7 * on.scales.impulse
+    qvel = np.zeros(model.nv_mj)
+    qvel[0] = 0.1
+    moving = make_task(model, terrain={'kind': 'flat'}, initial_qpos=model.default_qpos,
+                       initial_qvel=qvel, goal_qpos=p.task.goal_qpos, t_min=0.4, t_max=1.0)
+    mp = build_problem(moving, settings.replace(start_no_impulse=True), model)
+    assert not mp.start_at_rest and [g.name for g in mp.groups] == names
+
+
+def test_initial_guess_with_start_static_balances_the_start(small):
+    """``guess_start_static``: the first interval's controls (both ends) hold the start at rest
+    (generalized accelerations far below those of the sampled guess, forces in the friction
+    cone), no impulse at the first node; the other intervals keep Sec. VI's samples."""
+    from ciscvx_core import dynamics as dyn
+    settings, model, p = small
+    st = build_problem(p.task, settings.replace(guess_start_static=True), model)
+    a, b = p.layout.unpack(p.initial_guess()), st.layout.unpack(st.initial_guess())
+    na, nc = model.n_act, model.n_contacts
+    np.testing.assert_array_equal(b['U'][0, 0], b['U'][0, 1])
+    phi = b['U'][0, 0, na:na + 2 * nc].reshape(nc, 2)
+    assert np.all(phi[:, 1] > 0) and np.all(np.abs(phi[:, 0]) <= model.mu * phi[:, 1] + 1e-12)
+    q, v = p.x_init[:model.nq], np.zeros(model.nq)
+    u0 = b['U'][0, 0]
+    a_static = np.asarray(dyn.accelerations(model, p.terrain, q, v, u0))
+    a_sampled = np.asarray(dyn.accelerations(model, p.terrain, q, v, a['U'][0, 0]))
+    # the monopod's standing pose is not exactly balanceable (one point contact, one joint):
+    # the least-squares accelerations are small, not zero; the weight is carried (vertical
+    # accelerations of the link frames, rows 3 l + 1, near zero instead of -g)
+    assert np.abs(a_static).max() <= 0.05 * np.abs(a_sampled).max(), (a_static, a_sampled)
+    assert np.abs(a_static[1::3]).max() <= 0.01 * 9.81, a_static
+    assert np.all(b['Phi'][0] == 0.0)
+    np.testing.assert_array_equal(b['U'][1:], a['U'][1:])
+    np.testing.assert_array_equal(b['Phi'][1:], a['Phi'][1:])

@@ -95,6 +95,9 @@ class CitoProblem:
         if sc.swing:       # traced values of the swing-clearance state (kernels._bind)
             self.params.update(swing_clearance=float(sc.swing_clearance),
                                swing_speed=float(sc.swing_speed))
+        # Sec. VI's start, at rest: no impulse at the first node (``start_no_impulse``)
+        self.start_at_rest = bool(settings.start_no_impulse) and not np.any(
+            np.asarray(task.initial_qvel, dtype=float))
         self.stance = modes is not None
         self.modes = ModeFix.free(N - 1, nc) if modes is None else modes
         if self.modes.contact.shape != (N - 1, nc):
@@ -187,6 +190,14 @@ class CitoProblem:
         groups.append(LinearEquality(
             'initial', 1, nxt, (iXm[:1],), row_scale=1.0 / x_scale,
             data=GroupData(value=-xt0[None], jac={0: np.eye(nxt)[None]})))
+        if self.start_at_rest:
+            # the start at rest has no impact: its impulses and multipliers are zero
+            cols = np.concatenate([iPhi[0].reshape(-1), iGam[0]])
+            rs = np.concatenate([np.full(2 * nc, 1.0 / sc.impulse),
+                                 np.full(nc, 1.0 / sc.velocity)])
+            groups.append(LinearEquality(
+                'start_impulse', 1, cols.size, (cols[None],), row_scale=rs,
+                data=GroupData(value=np.zeros((1, cols.size)), jac={0: np.eye(cols.size)[None]})))
         goal_scale = np.concatenate([[1.0 / self._qpos_scale(i) for i in range(model.nq_mj)],
                                      [1.0 / self._qvel_scale(i) for i in range(model.nv_mj)]])
         groups.append(LinearizedEquality('goal', 1, goal_scale.size, (iXp[-1:, :nx],),
@@ -323,6 +334,8 @@ class CitoProblem:
         else:
             xs, Phi = self._reference_guess(U, S, reference.validate(model))
         xs[0] = self.x_init
+        if self.start_at_rest:
+            Phi[0] = 0.0
         # auxiliary states: integrate the guess interval by interval and accumulate
         xt = np.concatenate([xs, np.zeros((N, self.aug.ny))], axis=1)
         dy = np.asarray(self.kernels.aux_increments(self.params, xt[:-1], U, S))
@@ -362,7 +375,45 @@ class CitoProblem:
                 U[0, :, na:na + 2 * nc:2] = 0.0
                 U[0, :, na + 1:na + 2 * nc:2] = share
                 Phi[0] = 0.0
+        if self.settings.guess_start_static:
+            U[0, :, :] = self._static_start_control()
+            Phi[0] = 0.0
         return np.array(xs), Phi
+
+    def _static_start_control(self):
+        """The control ``(nu,)`` that holds the task's start pose at rest: the joint torques
+        and the forces of the contacts on the ground (sd ≤ 10⁻³ L̄) that minimize the
+        generalized accelerations of eq. (1b) at ``(q₀, v = 0)``, in the scaled least-squares
+        sense (``‖diag(L̄/g, …) v̇(u)‖²``, the minimum-norm one among equals; v̇ is affine in
+        u), with each contact force projected onto its friction cone and γ = 0. Shapes:
+        ``v̇ (nq,)`` in the maximal coordinates, ``u = (τ (n_act,), φ (nc, 2), γ (nc,))``."""
+        model, sc = self.model, self.scales
+        nq, na, nc, nu = model.nq, model.n_act, model.n_contacts, model.nu
+        q = np.asarray(self.x_init[:nq])
+        v = np.zeros(nq)
+        ck = dyn.contact_kinematics(model, self.terrain, q, v)
+        on = np.asarray(ck.sd) <= 1e-3 * sc.length
+
+        def acc(u):
+            return dyn.accelerations(model, self.terrain, q, v, u)
+        u0 = np.zeros(nu)
+        a0 = np.asarray(acc(u0))
+        B = np.asarray(jax.jacfwd(acc)(u0))                       # (nq, nu), v̇ affine in u
+        g = float(np.linalg.norm(model.gravity)) or 9.81
+        row = np.tile([1.0, 1.0, sc.length], model.n_links) / g   # v̇ made dimensionless
+        col = np.concatenate([sc.torque, np.tile([sc.force, sc.force], nc), np.ones(nc)])
+        free = np.zeros(nu, dtype=bool)
+        free[:na] = True
+        free[na:na + 2 * nc] = np.repeat(on, 2)
+        sol = np.linalg.lstsq((row[:, None] * B * col)[:, free], -row * a0, rcond=None)[0]
+        u = np.zeros(nu)
+        u[free] = sol * col[free]
+        u[:na] = np.clip(u[:na], model.tau_min, model.tau_max)
+        phi = u[na:na + 2 * nc].reshape(nc, 2)
+        phi[:, 1] = np.maximum(phi[:, 1], 0.0)
+        phi[:, 0] = np.clip(phi[:, 0], -model.mu * phi[:, 1], model.mu * phi[:, 1])
+        u[na:na + 2 * nc] = phi.reshape(-1)
+        return u
 
     def _reference_guess(self, U, S, ref):
         """Node states, FOH torques and contact loads from ``ref``; fills U in place."""

@@ -334,7 +334,8 @@ def goal_pattern(model, mask_q=None, mask_v=None):
 
 
 def identity_pattern(n, n_terms):
-    """``n_terms`` identity patterns (n, n): continuity, cc_nonneg, path (±I) and initial (I)."""
+    """``n_terms`` identity patterns (n, n): continuity, cc_nonneg, path (±I), initial and
+    start_impulse (I)."""
     return {t: np.eye(int(n), dtype=bool) for t in range(n_terms)}
 
 
@@ -382,6 +383,7 @@ def group_patterns(problem):
         'cc_nonneg': identity_pattern(N_CC * nc, 2),
         'path': identity_pattern(aug.path.stop - aug.path.start, 2),
         'initial': identity_pattern(aug.nxt, 1),
+        'start_impulse': identity_pattern(3 * nc, 1),
         'goal': goal_pattern(model, problem.params.get('mask_q'), problem.params.get('mask_v')),
     }
     for name, pats in out.items():
