@@ -326,6 +326,12 @@ def diagnosis_rows(d):
     return rows
 
 
+def start_rows(d):
+    """``sweep_start.json``: one row per solve of the start-settings runs."""
+    return [(f"`monopod_flat` goal_x {r['params']['goal_x']:g}, seed {r['params']['seed']}", r)
+            for r in d['rows']]
+
+
 def backoff_rows(d):
     """``sweep_diagnosis.json``: the goals solved with the stall back-off on."""
     return [(f"`monopod_flat` goal_x {r['params']['goal_x']:g}, seed {r['params']['seed']}", r)
@@ -741,6 +747,23 @@ TABLES = {
             Column('its worst row', 'algorithm1_end.worst_row', code),
             Column('verification', 'verification_report', lambda v: v or 'passed'),
         )),
+    'sweep_start': Table(
+        rows=(('', 'sweep_start.json'),), label='goal', expand=start_rows,
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
+                 '--sweep-only goal_x=X --sweep-only seed=S [--set start_no_impulse=true] '
+                 "[--set guess_start_static=true] (see the file's how)"),
+        columns=(
+            Column('settings', 'settings'),
+            Column('status', 'status', code),
+            Column('SCP iterations', 'iterations', integer),
+            Column('descent + tail + refine', phase_split),
+            Column('torque cost [N²m²s]', 'torque_cost', fixed(1)),
+            Column('Algorithm 1 ends in', 'algorithm1_end.mode', code),
+            Column('median J_ep', 'algorithm1_end.median_J_ep', sig(2)),
+            Column('last worst row', 'worst_row', code),
+            Column('verification', 'verification_report', lambda v: v or 'passed'),
+        ),
+        note='The torque of a run that did not converge is that of its last iterate.'),
     'sweep_backoff': Table(
         rows=(('', 'sweep_diagnosis.json'),), label='goal', expand=backoff_rows,
         command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
