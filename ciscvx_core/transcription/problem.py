@@ -26,6 +26,8 @@ Constraint groups and the equation each implements:
   ``swing_clearance`` > 0, the minimum swing clearance (``augmented.swing_integrand``)
 * ``swing``      with ``swing_clearance`` > 0: the clearance at both ends of each interval
   (``augmented.swing_node_rows``, linearized, penalized)
+* ``start_impulse`` with ``start_no_impulse`` and a start at rest: the first node's impulses
+  and impulse multipliers are zero (the solution of (6) at v⁻ = 0; linear, hard)
 * ``initial``, ``goal`` (17g) boundary states; the goal is given in MuJoCo qpos (nonlinear in
   maximal coordinates), so it is linearized and penalized
 * ``horizon``    final-time bounds Σ Sₖ ∈ [t_min, t_max] (linear, hard)
