@@ -487,6 +487,8 @@ class Table:
 BENCH_SOLVE_CMD = ('python -m ciscvx_core bench-solve --tasks config/monopod_reduced.yaml,'
                    'config/monopod_flat.yaml,config/biped_sinusoid.yaml --json '
                    'benchmarks/results/bench_solve.json')
+BENCH_CHEETAH_CMD = (BENCH_SOLVE_CMD + '; bench_solve_cheetah.json: the same with --tasks '
+                     'config/half_cheetah_flat.yaml --runs default,warm --no-preload')
 SOLVE_CMD = ('python -m ciscvx_core solve --task config/TASK.yaml --out DIR --no-figures '
              '--quiet')
 SHIPPED_TASKS = ('monopod_reduced', 'monopod_flat', 'biped_sinusoid')
@@ -641,8 +643,9 @@ TABLES = {
              '`publish_rate_hz` (50) of simulated time.'),
     # docs/solver.md and README.md: the solve benchmark, literal Algorithm 1 against the defaults
     'bench_solve': Table(
-        rows=(('', 'bench_solve.json'),), label='task', expand=bench_solve_rows,
-        command=BENCH_SOLVE_CMD,
+        rows=(('', 'bench_solve.json'), ('', 'bench_solve_cheetah.json')),
+        label='task', expand=bench_solve_rows,
+        command=BENCH_CHEETAH_CMD,
         columns=(
             Column('run', 'run', code),
             Column('status', 'status', code),
@@ -675,8 +678,9 @@ TABLES = {
         )),
     # README.md: issue 17's targets against the benchmark
     'bench_targets': Table(
-        rows=(('', 'bench_solve.json'),), label='task', expand=bench_target_rows,
-        command=BENCH_SOLVE_CMD,
+        rows=(('', 'bench_solve.json'), ('', 'bench_solve_cheetah.json')),
+        label='task', expand=bench_target_rows,
+        command=BENCH_CHEETAH_CMD,
         columns=(
             Column('default: SCP iterations (target)', 'iterations'),
             Column('default: solve [s] (target)', 'seconds'),
@@ -713,8 +717,8 @@ TABLES = {
     # docs/solver.md: convergence on goals no one tuned for (bench-solve --sweep)
     'bench_sweep': Table(
         rows=(('', 'bench_sweep.json'),), label='base task', expand=sweep_rows,
-        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
-                 '--sweep-only NAME=V,... --out DIR --json FILE, parts of the grid merged (the '
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod|biped '
+                 '[--sweep-only NAME=V,...] --out DIR --json FILE, parts of the grid merged (the '
                  "file's notes)"),
         columns=(
             Column('goal', 'params_text'),
@@ -778,8 +782,8 @@ TABLES = {
         )),
     'bench_sweep_summary': Table(
         rows=(('', 'bench_sweep.json'),), label='base task', expand=sweep_summary_rows,
-        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod '
-                 '--sweep-only NAME=V,... --out DIR --json FILE, parts of the grid merged (the '
+        command=('python -m ciscvx_core bench-solve --sweep --sweep-robots monopod|biped '
+                 '[--sweep-only NAME=V,...] --out DIR --json FILE, parts of the grid merged (the '
                  "file's notes)"),
         columns=(
             Column('goals solved', 'goals', integer),
