@@ -15,12 +15,12 @@ plan written with ``write_outputs``, read back with ``track_command.load_plan``,
 import argparse
 import json
 import os
-import subprocess
 import sys
 
 import numpy as np
 
 import ciscvx_core  # noqa: F401  (float64, XLA flags)
+from benchmarks.bench_library import uptime
 from ciscvx_core.control.replay import DEFAULT_MODE
 from ciscvx_core.control.track_command import load_plan, track_plan
 from ciscvx_core.io.bench_solve import run_record
@@ -32,13 +32,6 @@ TASKS = ('config/monopod_reduced.yaml', 'config/monopod_flat.yaml')
 CLEARANCES = (0.0, 0.01, 0.02)
 LOW = 5e-3          # m: "near the ground" for the scuffing speed
 LOADED = 0.01       # times m g: a contact carrying more is in stance
-
-
-def _uptime():
-    try:
-        return subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()
-    except OSError:
-        return ''
 
 
 def plan_clearance(plan, speed, weight):
@@ -88,7 +81,7 @@ def main(argv=None):
                    help='where the plans are written for tracking')
     args = p.parse_args(argv)
     doc = dict(command='python -m benchmarks.swing_clearance ' + ' '.join(
-        argv if argv is not None else sys.argv[1:]), mode=DEFAULT_MODE, load_start=_uptime(),
+        argv if argv is not None else sys.argv[1:]), mode=DEFAULT_MODE, load_start=uptime(),
         rows=[])
     for task_path in args.tasks:
         task, settings, model = load_task_file(task_path, robot_model)
@@ -119,7 +112,7 @@ def main(argv=None):
             else:
                 rec['track'] = None
             doc['rows'].append(rec)
-            doc['load_end'] = _uptime()
+            doc['load_end'] = uptime()
             _write(args.json, doc)          # after every row: a partial run keeps its rows
     print(f'wrote {args.json}')
     return 0

@@ -139,7 +139,7 @@ class ILQRTracker:
         near = np.zeros(T * fs, dtype=bool)
         set_state(m, d, x0, time=t0, warmstart=warm)
         xs[0] = x0
-        nq, lo, hi, band = m.nq, self.lo, self.hi, self.config.onset_band
+        lo, hi, band = self.lo, self.hi, self.config.onset_band
         closed = K is not None
         if closed:
             u_open = u_nom + alpha * k_ff
@@ -157,8 +157,7 @@ class ILQRTracker:
                 if d.ncon:
                     near[i] = near_contact_onset(d, band)
                 x = np.concatenate([d.qpos, d.qvel])
-            xs[k + 1, :nq] = d.qpos
-            xs[k + 1, nq:] = d.qvel
+            xs[k + 1] = x
         return xs, us, (x_s, warms, near)
 
     def _cost(self, xs, us, x_ref, u_ref):
