@@ -34,8 +34,8 @@ import reprlib
 # ------------------------------------------------------------------------------------------------
 # sizes
 # ------------------------------------------------------------------------------------------------
-#: Solver overrides per goal or task (``INVALID_SOLVER_OVERRIDE``); 48 settings exist.
-MAX_SOLVER_OVERRIDES = 64
+#: Solver overrides per goal or task (``INVALID_SOLVER_OVERRIDE``): room for every setting once.
+MAX_SOLVER_OVERRIDES = 128
 #: Characters of an override key (``INVALID_SOLVER_OVERRIDE``); the longest name has 29.
 MAX_OVERRIDE_KEY_LENGTH = 64
 #: Characters of an override's text value (``INVALID_SOLVER_OVERRIDE``).

@@ -380,8 +380,10 @@ def preload_task(model, kind):
 
 
 def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):
-    """Compile (or load from JAX's persistent cache) every kernel a solve of ``robot`` uses, for
-    each terrain kind, so that the first real goal pays no compile time. Returns seconds spent
+    """Compile (or load from JAX's persistent cache) every kernel a solve of ``robot`` uses, and
+    run a stand-still task through them on each terrain kind, so that the first real goal pays
+    no compile time (both kinds and the refinement share one kernel set,
+    ``transcription.kernels``: the first kind compiles, the others only run). Returns seconds spent
     per terrain kind. Raises (a ``TaskError`` or the compile's error) when a kind fails; the
     exception names the robot and the terrain kind."""
     settings = settings or SolverSettings()
@@ -394,7 +396,7 @@ def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):
             problem = build_problem(task, settings, model)
             z0 = problem.initial_guess()
             problem.linearize(z0, settings.delta0)
-            if settings.refine_modes:      # the refinement's kernel (with the stance rows)
+            if settings.refine_modes:      # the stance rows' branch of the same kernel
                 free = ModeFix.free(problem.N - 1, model.n_contacts)
                 build_problem(task, settings, model, modes=free).linearize(z0, settings.delta0)
             sol = problem.layout.unpack(z0)

@@ -281,6 +281,32 @@ def exploration_rule_rows(d):
     return rows
 
 
+def compile_rows(d):
+    """``compile_profile.json``: one row per robot and ``rk_stage_loop``, with the seconds of
+    the linearization kernel apart and summed over the others."""
+    out = []
+    for r in d['rows']:
+        lin = r['kernels']['linearize']
+        rest = [v for k, v in r['kernels'].items() if k != 'linearize']
+        out.append((f"`{r['robot']}`", dict(
+            r, loop='`true`' if r['rk_stage_loop'] else '`false` (default)',
+            lin_trace=lin['trace_s'] + lin['lower_s'], lin_compile=lin['compile_s'],
+            rest=sum(sum(v.values()) for v in rest))))
+    return out
+
+
+def preload_before_rows(d):
+    """``compile_profile.json``'s ``before``: the committed preload figures at its git ref."""
+    b = d.get('before') or {}
+    return [(f'`{robot}`', dict(p, ref=b['ref']))
+            for robot, p in sorted(b.get('preload', {}).items())]
+
+
+def iteration_cost_rows(d):
+    """``compile_profile.json``'s ``iteration_costs``: one row per shipped task."""
+    return [(f"`{r['task']}`", r) for r in d.get('iteration_costs') or []]
+
+
 def sweep_rows(d):
     """``bench_sweep.json``: one row per goal of the sweep, labelled by its base task."""
     rows = []
@@ -797,6 +823,50 @@ TABLES = {
             Column('preload, cold JAX cache [s]', 'cold_s', fixed(1)),
             Column('preload, warm JAX cache [s]', 'warm_s', fixed(1)),
         )),
+    'compile_profile': Table(
+        rows=(('', 'compile_profile.json'),), label='robot', expand=compile_rows,
+        command='python -m benchmarks.compile_profile --json benchmarks/results/'
+                'compile_profile.json',
+        columns=(
+            Column('`rk_stage_loop`', 'loop'),
+            Column('linearization: trace + lower [s]', 'lin_trace', fixed(1)),
+            Column('linearization: XLA compile [s]', 'lin_compile', fixed(1)),
+            Column('other kernels [s]', 'rest', fixed(1)),
+            Column('all kernels [s]', 'total_s', fixed(1)),
+            Column('linearization, Algorithm 1 [ms/call]', 'linearize_run_ms.algorithm_1',
+                   fixed(1)),
+            Column('linearization, refinement [ms/call]', 'linearize_run_ms.refinement',
+                   fixed(1)),
+        ),
+        note=('Seconds: each row in a fresh process on an empty JAX cache, the preload task on '
+              'sinusoid terrain; ms per call: the median at that task\'s initial guess, both '
+              'settings\' kernels in one process, their calls interleaved in rounds.')),
+    'preload_before': Table(
+        rows=(('', 'compile_profile.json'),), label='robot', expand=preload_before_rows,
+        command='python -m benchmarks.compile_profile --json benchmarks/results/'
+                'compile_profile.json --before 01fd418',
+        columns=(
+            Column('commit', 'ref', code),
+            Column('preload, cold JAX cache [s]', 'cold_s', fixed(1)),
+            Column('preload, warm JAX cache [s]', 'warm_s', fixed(1)),
+        ),
+        note=('The figures of `bench_solve.json` as committed at that commit, before one kernel '
+              'set served both terrain kinds and the refinement and before the stage loop.')),
+    'iteration_costs': Table(
+        rows=(('', 'compile_profile.json'),), label='task', expand=iteration_cost_rows,
+        command='python -m benchmarks.compile_profile --json benchmarks/results/'
+                'compile_profile.json --before 01fd418',
+        columns=(
+            Column('linearize [ms/iteration], before', 'before.linearize', fixed(1)),
+            Column('now', 'now.linearize', fixed(1)),
+            Column('Clarabel [ms/iteration], before', 'before.solve', fixed(1)),
+            Column('now', 'now.solve', fixed(1)),
+            Column('SCP iterations, before', 'iterations_before', integer),
+            Column('now', 'iterations_now', integer),
+        ),
+        note=('Before: the default solves committed at that commit; now: those of '
+              '`bench_solve.json` (`solve/<task>/summary.json`), each on the shared machine of '
+              'its day.')),
     # docs/solver.md: warm starts from an earlier plan (benchmarks/warm_start.py)
     'warm_start': Table(
         rows=(('', 'warm_start.json'),), label='goal', expand=warm_shift_rows,

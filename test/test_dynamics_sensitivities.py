@@ -27,19 +27,20 @@ def _interval_data(model, seed):
     return x0, us[0], us[1], 0.08
 
 
-@pytest.mark.parametrize('name, order', [('monopod', 4), ('biped', 4), ('biped', 5)])
-def test_interval_sensitivities_match_central_differences(name, order):
+@pytest.mark.parametrize('name, order, loop', [('monopod', 4, False), ('biped', 4, False),
+                                               ('biped', 5, False), ('biped', 5, True)])
+def test_interval_sensitivities_match_central_differences(name, order, loop):
     model = load_robot(name)
     rhs = D.make_rhs(model, SINE)
     x0, u0, u1, s = _interval_data(model, 7)
     nx, nu = model.nx, model.nu
-    x1, A, B0, B1, S = jax.jit(lambda *a: D.interval_sensitivities(rhs, *a, SUBSTEPS, order))(
-        x0, u0, u1, s)
+    x1, A, B0, B1, S = jax.jit(lambda *a: D.interval_sensitivities(rhs, *a, SUBSTEPS, order,
+                                                                   loop))(x0, u0, u1, s)
     z0 = jnp.concatenate([x0, u0, u1, jnp.array([s])])
 
     def flow(z):
         return D.rk_foh(rhs, z[:nx], z[nx:nx + nu], z[nx + nu:nx + 2 * nu], z[-1], SUBSTEPS,
-                        order)
+                        order, loop)
 
     eps = 1e-6 * jnp.maximum(1.0, jnp.abs(z0))
     E = jnp.diag(eps)
@@ -51,6 +52,41 @@ def test_interval_sensitivities_match_central_differences(name, order):
     assert rel < 1e-7, rel
     # the contact forces matter here (B is not blind to phi)
     assert float(jnp.abs(B1[:, model.n_act:model.n_act + 2 * model.n_contacts]).max()) > 1e-4
+
+
+def _eqn_count(jaxpr):
+    """Equations of a jaxpr, counting those of every sub-jaxpr (loop bodies) once."""
+    n = 0
+    for eqn in jaxpr.eqns:
+        n += 1
+        for p in eqn.params.values():
+            for sub in (p if isinstance(p, (tuple, list)) else (p,)):
+                inner = getattr(sub, 'jaxpr', None)
+                if inner is not None:
+                    n += _eqn_count(getattr(inner, 'jaxpr', inner))
+    return n
+
+
+@pytest.mark.parametrize('order', [4, 5])
+def test_stage_loop_is_the_unrolled_step_in_a_graph_a_stage_count_smaller(order):
+    """The stages in a loop (``rk_stage_loop``) give the unrolled scheme's end state and
+    sensitivities on the biped (to rounding), from a traced graph of one right-hand side: at
+    least (stages − 1) times fewer equations than the unrolled one."""
+    model = load_robot('biped')
+    rhs = D.make_rhs(model, SINE)
+    x0, u0, u1, s = _interval_data(model, 3)
+
+    def sens(loop):
+        return jax.jit(lambda *a: D.interval_sensitivities(rhs, *a, SUBSTEPS, order, loop))(
+            x0, u0, u1, s)
+    for a, b in zip(sens(False), sens(True)):
+        scale = max(1.0, float(jnp.abs(a).max()))
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * scale)
+    stages = len(D.integrator.TABLEAUS[order]['c'])
+    size = {loop: _eqn_count(jax.make_jaxpr(
+        lambda *a: D.rk_foh(rhs, *a, SUBSTEPS, order, loop))(x0, u0, u1, s).jaxpr)
+        for loop in (False, True)}
+    assert size[True] * (stages - 1) < size[False], size
 
 
 def test_integrator_exact_cases():
@@ -66,8 +102,8 @@ def test_integrator_exact_cases():
     assert float(traj[0, 0]) == 1.0 and float(traj[-1, 0]) == pytest.approx(float(x1[0]))
 
 
-@pytest.mark.parametrize('order', [4, 5])
-def test_integrator_order_of_accuracy(order):
+@pytest.mark.parametrize('order, loop', [(4, False), (5, False), (4, True), (5, True)])
+def test_integrator_order_of_accuracy(order, loop):
     """On dx/dτ = −x + τ² (FOH cannot hold τ², so the input enters through x), halving the
     step divides the end-point error by ~2^order: each tableau is the scheme it claims."""
     def rhs(x, u):
@@ -77,8 +113,8 @@ def test_integrator_order_of_accuracy(order):
         return (2.0 - 2.0 * t + t * t) - np.exp(-t)   # x(0) = 1
 
     u0, u1 = jnp.zeros(2), jnp.ones(2)
-    errs = [abs(float(D.rk_foh(rhs, jnp.array([1.0]), u0, u1, 1.0, n, order)[0]) - exact(1.0))
-            for n in (4, 8, 16)]
+    errs = [abs(float(D.rk_foh(rhs, jnp.array([1.0]), u0, u1, 1.0, n, order, loop)[0])
+                - exact(1.0)) for n in (4, 8, 16)]
     rates = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(rates > order - 0.3), rates
     assert np.all(rates < order + 0.7), rates

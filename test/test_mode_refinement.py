@@ -219,6 +219,28 @@ def test_a_new_mode_fix_is_a_new_problem_on_the_same_compiled_kernel(refinement_
     np.testing.assert_array_equal(p0.modes.branch, 0.0), 'the free problem is not changed'
 
 
+def test_algorithm_1_and_the_refinement_run_on_one_compiled_kernel(refinement_problem):
+    """The stance rows are switched by a traced flag: the free problem of Algorithm 1 and a
+    refinement problem share the kernel set, the second compiles nothing, Algorithm 1 gets no
+    stance group and the refinement's held contacts get live rows."""
+    rp = refinement_problem
+    free = build_problem(rp.task, rp.settings, rp.model)
+    held = build_problem(rp.task, rp.settings, rp.model, modes=_held(rp))
+    assert free.kernels is rp.kernels and held.kernels is rp.kernels
+    assert not free.stance and free.params['stance'] == 0.0 and held.params['stance'] == 1.0
+    z = free.initial_guess()
+    d_free = free.linearize(z, 0.05).data
+    size = free.kernels.linearize._cache_size()
+    d_held = held.linearize(z, 0.05).data
+    assert free.kernels.linearize._cache_size() == size
+    assert 'stance' not in d_free and 'stance' in d_held
+    eps = (rp.settings.refine_slip, rp.settings.refine_lift)
+    assert not np.all(np.isin(d_held['stance'].value, [-eps[0], -eps[1]])), 'rows are live'
+    assert np.any(d_held['stance'].jac[0]), 'and have a Jacobian'
+    for g in d_free:                     # same branch codes: only the stance rows differ
+        np.testing.assert_array_equal(d_held[g].value, d_free[g].value)
+
+
 def test_mode_fix_is_read_only_and_checks_its_shapes():
     fix = ModeFix.free(3, 2)
     assert fix.branch.shape == (3, 6) and fix.stance_mask.shape == (3, 2)

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import ciscvx_core  # noqa: F401  (float64, XLA flags)
+from ciscvx_core import dynamics as dyn
 from ciscvx_core.config import SolverSettings
 from ciscvx_core.io.outputs import npz_arrays, read_npz, write_outputs
 from ciscvx_core.outcome import Outcome
@@ -50,6 +51,38 @@ def test_linearization_matches_central_differences(small):
         scale = np.abs(fd).max()
         assert scale > 0, name
         assert np.abs(fd - pred).max() <= 1e-6 * scale, name
+
+
+def test_flat_and_sinusoid_tasks_run_on_one_kernel_and_flat_stays_flat(small):
+    """Both terrain kinds share one compiled kernel set (flat ground is the sinusoid of
+    amplitude 0, whatever amplitude a flat terrain carries): the sinusoid task compiles nothing
+    more; on flat ground the signed distance is the contact point's height to the last bit and
+    the tangential velocity that of the flat-ground contact frame (t = +x)."""
+    settings, model, flat = small
+    z = flat.initial_guess()
+    flat.linearize(z, 0.05)
+    size = flat.kernels.linearize._cache_size()
+    task = make_task(model, terrain={'kind': 'sinusoid', 'amplitude': 0.02, 'wavelength': 0.8},
+                     initial_qpos=flat.task.initial_qpos + np.r_[0.0, 0.03, np.zeros(
+                         model.nq_mj - 2)], goal_qpos=flat.task.goal_qpos, t_min=0.4, t_max=1.0)
+    wavy = build_problem(task, settings, model)
+    assert wavy.kernels is flat.kernels and wavy.params['amplitude'] == 0.02
+    wavy.linearize(wavy.initial_guess(), 0.05)
+    assert flat.kernels.linearize._cache_size() == size
+    odd = make_task(model, terrain={'kind': 'flat', 'amplitude': 0.05},
+                    initial_qpos=flat.task.initial_qpos, goal_qpos=flat.task.goal_qpos,
+                    t_min=0.4, t_max=1.0)
+    assert build_problem(odd, settings, model).params['amplitude'] == 0.0
+    b = flat.layout.unpack(z)
+    q, v = b['Xp'][:, :model.nq], b['Xp'][:, model.nq:model.nx]
+    u = np.zeros((len(q), model.nu))
+    out = flat.kernels.pointwise(flat.params, q, v, u)
+    sd, p, vt = (np.asarray(out[i]) for i in (3, 4, 5))
+    np.testing.assert_array_equal(sd, p[..., 1])
+    ground = dyn.Terrain('flat')
+    pdot = np.asarray([np.asarray(dyn.contact_kinematics(model, ground, qi, vi).vt)
+                       for qi, vi in zip(q, v)])
+    np.testing.assert_allclose(vt, pdot, rtol=0, atol=1e-13)
 
 
 def test_initial_guess_follows_the_paper(small):

@@ -1,10 +1,15 @@
 """The compiled (jitted) kernels of a transcription, shared by every task of the same structure.
 
-A kernel set is keyed by what changes the computation graph — the robot model, the terrain
-kind, N, the substep counts and the smoothing widths — while everything a goal changes (terrain
-amplitude and wavelength, the nominal interval length, the goal values and which coordinates are
-fixed) enters as traced arguments (``params``). So the planner compiles once per robot (or loads
-from JAX's persistent cache) and every later goal runs without compiling.
+A kernel set is keyed by what changes the computation graph — the robot model, the substep
+counts and the smoothing widths — while everything a goal changes (the terrain, the nominal
+interval length, the goal values and which coordinates are fixed) and whether the refinement's
+stance rows are on enters as traced arguments (``params``). So the planner compiles once per
+robot (or loads from JAX's persistent cache) and every later goal, on either terrain kind, in
+Algorithm 1 or in the refinement, runs without compiling.
+
+One kernel set serves both terrain kinds: every kind of ``dynamics.terrain`` is a sinusoid of its
+parameters (:func:`terrain_params`; flat ground has amplitude 0, where ``0 · sin(kx) = 0`` and
+every derivative of the height is an exact zero, so the values and Jacobians are flat ground's).
 """
 import threading
 from dataclasses import dataclass, replace
@@ -14,10 +19,14 @@ import jax
 import jax.numpy as jnp
 
 from .. import dynamics as dyn
-from ..dynamics.integrator import interval_sensitivities, rk_foh, rk_foh_trajectory
+from ..dynamics.integrator import interval_sensitivities, rk_foh_trajectory
 from . import nodes
 from .augmented import (N_CC, AugmentedLayout, augmented_rhs, interval_integrands,
                         swing_node_rows)
+
+
+#: the surface the kernels are traced for: a sinusoid of traced amplitude and wavelength
+SURFACE = 'sinusoid'
 
 
 @dataclass(frozen=True)
@@ -29,11 +38,18 @@ class TracedTerrain:
     wavelength: object
 
 
-def _bind(model, kind, sc, params):
+def terrain_params(terrain):
+    """``{'amplitude', 'wavelength'}`` of ``terrain`` (a ``dynamics.Terrain``) as the kernels'
+    sinusoid: its own for ``sinusoid``, amplitude 0 for ``flat`` (whatever it carries)."""
+    amplitude = float(terrain.amplitude) if terrain.kind == SURFACE else 0.0
+    return dict(amplitude=amplitude, wavelength=float(terrain.wavelength))
+
+
+def _bind(model, sc, params):
     """The traced terrain and scales of ``params``: t_nominal and, when the swing-clearance
     state exists (``sc.swing``, structural), its clearance and speed (a goal may change them
     without a recompile)."""
-    terrain = TracedTerrain(kind, params['amplitude'], params['wavelength'])
+    terrain = TracedTerrain(SURFACE, params['amplitude'], params['wavelength'])
     traced = dict(t_nominal=params['t_nominal'])
     if sc.swing:
         traced.update(swing_clearance=params['swing_clearance'],
@@ -53,9 +69,9 @@ def _group(value, *jac):
     return {'value': value, 'jac': tuple(jac)}
 
 
-def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, lambda_switch,
-                  endpoints, stance, stance_substeps, params, modes, Xm, Xp, U, S, Phi, Gam,
-                  delta):
+def linearize_all(model, sc, substeps, order, stage_loop, cc_average, weight_lambda,
+                  lambda_switch, endpoints, stance_substeps, params, modes, Xm, Xp, U, S, Phi,
+                  Gam, delta):
     """Values and Jacobians of every nonconvex constraint of (17) at one iterate.
 
     The math is written for one interval / one node (``augmented.py``, ``nodes.py``) and vmapped
@@ -68,18 +84,21 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
     term t (``problem.py`` adds the constant ones). ``cc_average``: the
     integral cross-complementarity compares interval averages (see ``nodes.psi``);
     ``weight_lambda`` weights its ∫|λ|~ argument (switched on late in the homotopy when
-    ``lambda_switch`` > 0, see ``nodes.psi``). ``stance``: also the mode-fixed stance rows
-    (``nodes.stance_rows``) at every RK point, masked by ``modes['stance_mask']``;
-    ``stance_substeps``: the RK substeps of the integration those points come from (a finer one
-    than the dynamics' holds the rows between the dynamics' substep points too).
+    ``lambda_switch`` > 0, see ``nodes.psi``). ``'stance'``: the mode-fixed stance rows
+    (``nodes.stance_rows``) at every RK point, masked by ``modes['stance_mask']``, computed when
+    the traced ``params['stance']`` is 1 (the refinement) and zeros of the same shapes when it
+    is 0 (Algorithm 1, whose problem has no stance group): a ``lax.cond``, so one compiled
+    kernel serves both and Algorithm 1 does not pay for the rows; ``stance_substeps``: the RK
+    substeps of the integration those points come from (a finer one than the dynamics' holds
+    the rows between the dynamics' substep points too).
     """
-    terrain, sc = _bind(model, kind, sc, params)
+    terrain, sc = _bind(model, sc, params)
     nq, nx, nc = model.nq, model.nx, model.n_contacts
     aug = AugmentedLayout(nq, nc, sc.swing)
     rhs = partial(augmented_rhs, model, terrain, sc)
 
     def one_interval(x0, u0, u1, s):
-        return interval_sensitivities(rhs, x0, u0, u1, s, substeps, order)
+        return interval_sensitivities(rhs, x0, u0, u1, s, substeps, order, stage_loop)
 
     x1, A, B0, B1, Sv = jax.vmap(one_interval)(Xp[:-1], U[:, 0], U[:, 1], S)
     out = {'dynamics': _group(Xm[1:] - x1, -A, -jnp.concatenate([B0, B1], axis=-1),
@@ -132,32 +151,40 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
         jsw = jax.vmap(jax.jacfwd(swing_ends, argnums=(0, 1)))(xs_, xe_)
         out['swing'] = _group(jax.vmap(swing_ends)(xs_, xe_), *jsw)
 
-    if stance:
-        h_f = sc.smooth * sc.force
+    h_f = sc.smooth * sc.force
 
-        def physical_rhs(x, u):          # y never feeds back: integrate (q, v) alone
-            return dyn.state_derivative(model, terrain, x, u)
+    def physical_rhs(x, u):          # y never feeds back: integrate (q, v) alone
+        return dyn.state_derivative(model, terrain, x, u)
 
-        def lam_points(x0, u0, u1, s):
-            xs = rk_foh_trajectory(physical_rhs, x0, u0, u1, s, stance_substeps, order)
+    def lam_points(x0, u0, u1, s):
+        xs = rk_foh_trajectory(physical_rhs, x0, u0, u1, s, stance_substeps, order, True)
 
-            def lam_sd(x, u):
-                _, phi, gamma = dyn.split_control(model, u)
-                ck = dyn.contact_kinematics(model, terrain, x[:nq], x[nq:])
-                return (dyn.lambda_c(ck.vt, phi[:, 0], gamma, h_f) / sc.velocity,
-                        ck.sd / sc.length)
-            return jax.vmap(lam_sd)(xs, _foh_points(u0, u1, stance_substeps))   # 2 × (P, nc)
+        def lam_sd(x, u):
+            _, phi, gamma = dyn.split_control(model, u)
+            ck = dyn.contact_kinematics(model, terrain, x[:nq], x[nq:])
+            return (dyn.lambda_c(ck.vt, phi[:, 0], gamma, h_f) / sc.velocity,
+                    ck.sd / sc.length)
+        return jax.vmap(lam_sd)(xs, _foh_points(u0, u1, stance_substeps))   # 2 × (P, nc)
 
-        def stance_fn(x0, u01, s, mask):
-            u = u01.reshape(2, -1)
-            lam, sd = lam_points(x0, u[0], u[1], s)
-            return nodes.stance_rows(lam, sd, mask, params['stance_eps'], params['stance_lift'])
+    def stance_fn(x0, u01, s, mask):
+        u = u01.reshape(2, -1)
+        lam, sd = lam_points(x0, u[0], u[1], s)
+        return nodes.stance_rows(lam, sd, mask, params['stance_eps'], params['stance_lift'])
 
-        xs_, u01_ = Xp[:-1, :nx], U.reshape(U.shape[0], -1)
-        mask = modes['stance_mask']
-        jst = jax.vmap(jax.jacfwd(stance_fn, argnums=(0, 1, 2)))(xs_, u01_, S, mask)
-        out['stance'] = _group(jax.vmap(stance_fn)(xs_, u01_, S, mask), jst[0], jst[1],
-                               jst[2][..., None])
+    def stance_group(xs_, u01_, S_, mask):
+        jst = jax.vmap(jax.jacfwd(stance_fn, argnums=(0, 1, 2)))(xs_, u01_, S_, mask)
+        return _group(jax.vmap(stance_fn)(xs_, u01_, S_, mask), jst[0], jst[1],
+                      jst[2][..., None])
+
+    def no_stance(xs_, u01_, S_, mask):
+        K, rows = S_.shape[0], stance_row_count(nc, stance_substeps)
+        z = jnp.zeros((K, rows), dtype=xs_.dtype)
+        return _group(z, jnp.zeros((K, rows, xs_.shape[1]), xs_.dtype),
+                      jnp.zeros((K, rows, u01_.shape[1]), xs_.dtype),
+                      jnp.zeros((K, rows, 1), xs_.dtype))
+
+    ops = (Xp[:-1, :nx], U.reshape(U.shape[0], -1), S, modes['stance_mask'])
+    out['stance'] = jax.lax.cond(params['stance'] > 0.5, stance_group, no_stance, *ops)
 
     def goal_fn(x):
         return nodes.goal_residual(model, x, params['goal_q'], params['mask_q'],
@@ -166,34 +193,38 @@ def linearize_all(model, kind, sc, substeps, order, cc_average, weight_lambda, l
     return out
 
 
-def aux_increments(model, kind, sc, substeps, order, params, X0, U, S):
-    """Auxiliary-state increments of each interval from zero, ``(N−1, ny)`` (initial guess)."""
-    terrain, sc = _bind(model, kind, sc, params)
-    rhs = partial(augmented_rhs, model, terrain, sc)
-    nx = model.nx
-
-    def inc(x0, u0, u1, s):
-        return rk_foh(rhs, x0.at[nx:].set(0.0), u0, u1, s, substeps, order)[nx:]
-    return jax.vmap(inc)(X0, U[:, 0], U[:, 1], S)
+def stance_row_count(nc, stance_substeps):
+    """Rows of the stance group per interval: 3 per contact and RK point (``nodes.stance_rows``
+    on the ``stance_substeps + 1`` points)."""
+    return 3 * (int(stance_substeps) + 1) * int(nc)
 
 
-def dense(model, kind, sc, substeps, order, params, X0, U, S):
+def aux_increments(dense_fn, nx, params, X0, U, S):
+    """Auxiliary-state increments of each interval from zero, ``(N−1, ny)`` (initial guess),
+    from the compiled ``dense`` kernel: no right-hand side reads y, so the trajectory from
+    ``y = 0`` ends at the increments (one compile fewer than a kernel of their own)."""
+    X0 = jnp.asarray(X0).at[:, nx:].set(0.0)
+    xs, _ = dense_fn(params, X0, U, S)
+    return xs[:, -1, nx:]
+
+
+def dense(model, sc, substeps, order, params, X0, U, S):
     """Every substep state of each interval ``(N−1, substeps+1, nx̃)`` and the FOH controls at
     the same instants ``(N−1, substeps+1, nu)``, with the RK scheme of ``order``."""
-    terrain, sc = _bind(model, kind, sc, params)
+    terrain, sc = _bind(model, sc, params)
     rhs = partial(augmented_rhs, model, terrain, sc)
 
     def one(x0, u0, u1, s):
-        return (rk_foh_trajectory(rhs, x0, u0, u1, s, substeps, order),
+        return (rk_foh_trajectory(rhs, x0, u0, u1, s, substeps, order, True),
                 _foh_points(u0, u1, substeps))
     return jax.vmap(one)(X0, U[:, 0], U[:, 1], S)
 
 
-def pointwise(model, kind, sc, seg_local, params, q, v, u):
+def pointwise(model, sc, seg_local, params, q, v, u):
     """Outputs at many points, ``q, v (M, nq)``, ``u (M, nu)``: MuJoCo qpos/qvel/qacc, signed
     distances, contact points and tangential velocities, whole-body COM and link segments
     (``seg_local (links, 2, 2)``: two points per link in its COM frame, for drawing)."""
-    terrain, sc = _bind(model, kind, sc, params)
+    terrain, sc = _bind(model, sc, params)
     mass = model.link_mass / model.link_mass.sum()
 
     def point(qi, vi, ui):
@@ -210,11 +241,11 @@ def pointwise(model, kind, sc, seg_local, params, q, v, u):
     return jax.vmap(point)(q, v, u)
 
 
-def verification_points(model, kind, sc, params, X, U):
+def verification_points(model, sc, params, X, U):
     """Per point of a dense grid ``X (..., nx̃)``, ``U (..., nu)``: joint drift, sd, φⁿ, λ, γ,
     ρ, the friction-cone margin |φᵗ| − μφⁿ and the tangential velocity vᵗ (each ``(..., nc)``
     or scalar)."""
-    terrain, sc = _bind(model, kind, sc, params)
+    terrain, sc = _bind(model, sc, params)
     nq, nx = model.nq, model.nx
     h_f = sc.smooth * sc.force
 
@@ -267,33 +298,37 @@ def link_segment_points(model):
     return np.array(segs)
 
 
-def kernels_for(model, kind, sc, substeps, verify_substeps, cc_average=True,
-                weight_lambda=1.0, lambda_switch=0.0, endpoints=0, stance=False, order=4,
-                stance_substeps=0):
-    """The jitted kernels for this structure, built once per process (thread-safe).
+def kernels_for(model, sc, substeps, verify_substeps, cc_average=True, weight_lambda=1.0,
+                lambda_switch=0.0, endpoints=0, order=4, stance_substeps=0, stage_loop=False):
+    """The jitted kernels for this structure, built once per process (thread-safe), for either
+    terrain kind (:data:`SURFACE`) and for Algorithm 1 and the refinement alike.
 
     ``order``: the RK scheme of the transcription (``dynamics.integrator``); the verification
     re-integrates with classical RK4 on ``verify_substeps`` whatever it is (an independent
     reference). ``stance_substeps``: the RK substeps of the stance rows' points (0: ``substeps``).
+    ``stage_loop``: the interval sensitivities of the linearization run their RK stages in a
+    loop too (``dynamics.integrator``): the smallest graph and compile, but slower calls on the
+    larger robots. Every other integration here (the stance rows', the plan's and the
+    verification's) always loops: none of them is on Algorithm 1's path, where a call's time
+    counts every iteration.
     """
     stance_substeps = int(stance_substeps) or int(substeps)
     # sc.swing (the swing-clearance state) changes the graph; its h and v̄ are traced params
-    key = (id(model), kind, sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, bool(sc.swing),
+    key = (id(model), sc.length, sc.smooth, sc.smooth_velocity, sc.ramp, bool(sc.swing),
            int(substeps), int(verify_substeps), bool(cc_average), float(weight_lambda),
-           float(lambda_switch), int(endpoints), bool(stance), int(order),
-           stance_substeps if stance else 0)
+           float(lambda_switch), int(endpoints), int(order), stance_substeps, bool(stage_loop))
     with _LOCK:
         k = _CACHE.get(key)
         if k is None:
-            args = (model, kind, sc)
+            args, loop = (model, sc), bool(stage_loop)
+            dense_fn = jax.jit(partial(dense, *args, int(substeps), int(order)))
             k = Kernels(
-                linearize=jax.jit(partial(linearize_all, *args, int(substeps), int(order),
+                linearize=jax.jit(partial(linearize_all, *args, int(substeps), int(order), loop,
                                           bool(cc_average), float(weight_lambda),
                                           float(lambda_switch), int(endpoints),
-                                          bool(stance), stance_substeps)),
-                aux_increments=jax.jit(partial(aux_increments, *args, int(substeps),
-                                               int(order))),
-                dense=jax.jit(partial(dense, *args, int(substeps), int(order))),
+                                          stance_substeps)),
+                aux_increments=partial(aux_increments, dense_fn, int(model.nx)),
+                dense=dense_fn,
                 dense_verify=jax.jit(partial(dense, *args, int(verify_substeps), 4)),
                 pointwise=jax.jit(partial(pointwise, *args, link_segment_points(model))),
                 verification_points=jax.jit(partial(verification_points, *args)))

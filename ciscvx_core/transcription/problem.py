@@ -48,7 +48,7 @@ from ..canonical import (Block, Bounds, ConvexSubproblem, GroupData, LinearEqual
                          SecondOrderCone, SubproblemSettings, VariableLayout)
 from ..scp import Linearization
 from .augmented import N_CC, AugmentedLayout
-from .kernels import kernels_for
+from .kernels import kernels_for, stance_row_count, terrain_params
 from .modes import ModeFix
 from .nodes import (PSI_ROWS, THETA_NONPENETRATION, THETA_ROWS, endpoint_pair_count,
                     theta_rows)
@@ -86,21 +86,21 @@ class CitoProblem:
                                                      task.initial_qvel)).astype(float)
         mask_q = (~np.isnan(task.goal_qpos)).astype(float)
         mask_v = (~np.isnan(task.goal_qvel)).astype(float)
-        self.params = dict(amplitude=float(task.terrain.amplitude),
-                           wavelength=float(task.terrain.wavelength),
+        self.stance = modes is not None
+        self.params = dict(**terrain_params(task.terrain),
                            t_nominal=float(sc.t_nominal),
                            goal_q=np.nan_to_num(task.goal_qpos), mask_q=mask_q,
                            goal_v=np.nan_to_num(task.goal_qvel), mask_v=mask_v,
                            cc_eps=float(settings.eps_path),
                            stance_eps=float(settings.refine_slip),
-                           stance_lift=float(settings.refine_lift))
+                           stance_lift=float(settings.refine_lift),
+                           stance=float(self.stance))     # traced switch of the stance rows
         if sc.swing:       # traced values of the swing-clearance state (kernels._bind)
             self.params.update(swing_clearance=float(sc.swing_clearance),
                                swing_speed=float(sc.swing_speed))
         # Sec. VI's start, at rest: no impulse at the first node (``start_no_impulse``)
         self.start_at_rest = bool(settings.start_no_impulse) and not np.any(
             np.asarray(task.initial_qvel, dtype=float))
-        self.stance = modes is not None
         self.modes = ModeFix.free(N - 1, nc) if modes is None else modes
         if self.modes.contact.shape != (N - 1, nc):
             raise ValueError(f'modes are of {self.modes.contact.shape} (interval, contact), '
@@ -165,7 +165,7 @@ class CitoProblem:
         if self.stance:
             # mode-fixed refinement: |λ| ≤ ε_λ, sd ≤ ε_sd at every RK point of a stance interval
             # (of the stance rows' own integration, refine_substeps per interval)
-            rows = 3 * (self.stance_substeps + 1) * nc
+            rows = stance_row_count(nc, self.stance_substeps)
             groups.append(LinearizedInequality(
                 'stance', N - 1, rows, (iXp[:-1, :nx], iU.reshape(N - 1, 2 * nu), iS[:, None]),
                 row_scale=settings.row_scale_complementarity))
@@ -242,13 +242,14 @@ class CitoProblem:
             linear[iS] += settings.w_time / sc.t_nominal
         self.objective = Objective(diag=np.zeros(layout.n), linear=linear)
 
-        self.kernels = kernels_for(model, self.terrain.kind, sc, settings.substeps,
-                                   settings.verify_substeps,
+        self.kernels = kernels_for(model, sc, settings.substeps, settings.verify_substeps,
                                    bool(settings.complementarity_average),
                                    float(settings.complementarity_weight_lambda),
                                    float(settings.complementarity_weight_switch),
-                                   int(settings.complementarity_endpoints), self.stance,
-                                   int(settings.integrator_order), self.stance_substeps)
+                                   int(settings.complementarity_endpoints),
+                                   int(settings.integrator_order), self.stance_substeps,
+                                   bool(settings.rk_stage_loop))
+        self._linearized = frozenset(g.name for g in self.groups)
         self._sub = None
 
     # -- scales of MuJoCo coordinates for the goal rows
@@ -281,7 +282,7 @@ class CitoProblem:
         data = {g: GroupData(value=np.asarray(e['value']),
                              jac={**{t: np.asarray(j) for t, j in enumerate(e['jac'])},
                                   **self._const.get(g, {})})
-                for g, e in out.items()}
+                for g, e in out.items() if g in self._linearized}
         data = self._fix_initial_nonpenetration(data)
         finite = all(bool(np.all(np.isfinite(a)))
                      for d in data.values() for a in (d.value, *d.jac.values()))

@@ -136,36 +136,37 @@ class _Surface(NamedTuple):
     wavelength: object
 
 
-_SD_FUNCTIONS = {}              # (robot geometry, terrain kind) -> compiled signed distances
+_SD_FUNCTIONS = {}              # robot geometry -> compiled signed distances
 _SD_LOCK = threading.Lock()
 
 
 def _start_signed_distances(model, terrain, qpos):
     """Signed distances (18) ``(nc,)`` of the contact points at ``qpos (nq_mj,)``.
 
-    One function compiled per robot geometry and terrain kind, with the amplitude and wavelength
-    as arguments: about a millisecond a call, where the same computation run op by op takes
-    50-80 ms (it is the costliest check of a goal). Models that differ only in their contact
-    parameters (``robot_model`` builds one per friction) share it.
+    One function compiled per robot geometry, for both terrain kinds (the kernels' sinusoid,
+    ``kernels.terrain_params``), with the amplitude and wavelength as arguments: about a
+    millisecond a call, where the same computation run op by op takes 50-80 ms (it is the
+    costliest check of a goal). Models that differ only in their contact parameters
+    (``robot_model`` builds one per friction) share it.
     """
     import jax
     from ..dynamics import kinematics
     from ..dynamics import terrain as terrain_mod
     from ..dynamics.mujoco_map import qpos_to_q
+    from .kernels import SURFACE, terrain_params
     key = (model.mjcf_path, model.nq_mj, np.asarray(model.contact_link).tobytes(),
-           np.asarray(model.contact_local_com).tobytes(), terrain.kind)
+           np.asarray(model.contact_local_com).tobytes())
     with _SD_LOCK:
         fn = _SD_FUNCTIONS.get(key)
         if fn is None:
-            kind = terrain.kind
-
             def signed_distances(qpos, amplitude, wavelength):
-                surface = _Surface(kind, amplitude, wavelength)
+                surface = _Surface(SURFACE, amplitude, wavelength)
                 p = kinematics.contact_points(model, qpos_to_q(model, qpos))
                 return jax.vmap(lambda pi: terrain_mod.signed_distance(surface, pi))(p)
             fn = _SD_FUNCTIONS[key] = jax.jit(signed_distances)
-    return np.asarray(fn(np.asarray(qpos, dtype=float), np.float64(terrain.amplitude),
-                         np.float64(terrain.wavelength)))
+    surface = terrain_params(terrain)
+    return np.asarray(fn(np.asarray(qpos, dtype=float), np.float64(surface['amplitude']),
+                         np.float64(surface['wavelength'])))
 
 
 def _check_start_above_terrain(model, terrain, qpos):
@@ -286,8 +287,8 @@ def make_task(model, *, terrain, initial_qpos, initial_qvel=None, goal_qpos=None
     (``UNKNOWN_TERRAIN``); the vectors' lengths, types and finiteness (``INVALID_STATE``); the
     limited joints' MJCF ranges (``GOAL_OUTSIDE_LIMITS``); the physical bounds of
     :mod:`ciscvx_core.limits` (``INVALID_STATE``); the horizon (``INVALID_HORIZON``); last,
-    the initial contact points above the terrain (``INVALID_STATE``; compiled once per robot
-    and terrain kind, about 0.2-0.4 s, then about a millisecond).
+    the initial contact points above the terrain (``INVALID_STATE``; compiled once per robot,
+    about 0.2-0.4 s, then about a millisecond).
     """
     terrain = _terrain(terrain)
     nq, nv = model.nq_mj, model.nv_mj

@@ -181,7 +181,8 @@ class PlannerNode(Node):
                        'robots whose solver kernels are compiled at start', read_only=True,
                        choices=ROBOT_NAMES)
         params.declare(self, 'preload_terrains', ['flat', 'sinusoid'],
-                       'terrain kinds compiled at start for each robot', read_only=True,
+                       'terrain kinds warmed up at start for each robot (one compile serves '
+                       'all)', read_only=True,
                        choices=('flat', 'sinusoid'))
         params.declare(self, 'goal_policy', 'queue',
                        'what a goal that arrives during a solve gets', choices=GOAL_POLICIES)
