@@ -227,7 +227,9 @@ def test_newer_plan_replaces_the_running_replay(ros):
 
 
 def test_an_answer_without_trajectory_leaves_the_running_replay_alone(ros):
-    rig = Rig(ros, real_time_factor=1.0)
+    # PD: the default controller (mpc) runs slower than real time on this CPU, and the 1 s
+    # plan must still be running when the answer arrives and done well within the wait
+    rig = Rig(ros, real_time_factor=1.0, mode='pd')
     rig.send(standing_plan('slow', duration=1.0, n=21))
     assert ros.wait_for(lambda: len(rig.of('slow')) >= 3, 10.0)
     from ciscvx_core.outcome import Outcome
