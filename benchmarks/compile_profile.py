@@ -117,15 +117,19 @@ def _child_run(robot, calls, rounds=6):
 
 
 def _before(ref):
-    """``{'ref', 'preload'}``: the preload block of ``bench_solve.json`` as committed at git
-    ``ref`` (the figures before this file's code), or None when git cannot show it."""
+    """``{'ref', 'file', 'preload', 'literal_iterations'}``: the preload block and the literal
+    runs' iteration counts of ``bench_solve.json`` as committed at git ``ref`` (the figures
+    before this file's code), or None when git cannot show it."""
     path = 'benchmarks/results/bench_solve.json'
     try:
         text = subprocess.run(['git', 'show', f'{ref}:{path}'], capture_output=True, text=True,
                               check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
-    return dict(ref=ref, file=path, preload=json.loads(text)['preload'])
+    doc = json.loads(text)
+    literal = {t['task']: t['runs']['literal']['iterations'] for t in doc['tasks']
+               if t['runs'].get('literal')}
+    return dict(ref=ref, file=path, preload=doc['preload'], literal_iterations=literal)
 
 
 SOLVES = ('monopod_reduced', 'monopod_flat', 'biped_sinusoid')

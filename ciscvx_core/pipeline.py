@@ -19,7 +19,7 @@ from .config import SolverSettings
 from .outcome import Outcome
 from .plan import Plan
 from .robots import load_robot
-from .transcription.modes import ModeFix, mode_fix
+from .transcription.modes import mode_fix
 from .transcription.problem import CitoProblem
 from .transcription.trajectory import Verification, plan_from_solution, verify
 
@@ -395,10 +395,7 @@ def preload(robot, settings=None, terrain_kinds=('flat', 'sinusoid')):
             task = preload_task(model, kind)
             problem = build_problem(task, settings, model)
             z0 = problem.initial_guess()
-            problem.linearize(z0, settings.delta0)
-            if settings.refine_modes:      # the stance rows' branch of the same kernel
-                free = ModeFix.free(problem.N - 1, model.n_contacts)
-                build_problem(task, settings, model, modes=free).linearize(z0, settings.delta0)
+            problem.linearize(z0, settings.delta0)   # the refinement's too (kernels.py)
             sol = problem.layout.unpack(z0)
             plan_from_solution(problem, sol)
             verify(problem, sol)

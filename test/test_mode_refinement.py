@@ -235,7 +235,8 @@ def test_algorithm_1_and_the_refinement_run_on_one_compiled_kernel(refinement_pr
     assert free.kernels.linearize._cache_size() == size
     assert 'stance' not in d_free and 'stance' in d_held
     eps = (rp.settings.refine_slip, rp.settings.refine_lift)
-    assert not np.all(np.isin(d_held['stance'].value, [-eps[0], -eps[1]])), 'rows are live'
+    assert not np.all(np.isin(d_held['stance'].value, [0.0, -eps[0], -eps[1]])), \
+        'rows are live (neither the zeros of Algorithm 1 nor masked rows)'
     assert np.any(d_held['stance'].jac[0]), 'and have a Jacobian'
     for g in d_free:                     # same branch codes: only the stance rows differ
         np.testing.assert_array_equal(d_held[g].value, d_free[g].value)

@@ -17,6 +17,7 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .. import dynamics as dyn
 from ..dynamics.integrator import interval_sensitivities, rk_foh_trajectory
@@ -203,9 +204,10 @@ def aux_increments(dense_fn, nx, params, X0, U, S):
     """Auxiliary-state increments of each interval from zero, ``(N−1, ny)`` (initial guess),
     from the compiled ``dense`` kernel: no right-hand side reads y, so the trajectory from
     ``y = 0`` ends at the increments (one compile fewer than a kernel of their own)."""
-    X0 = jnp.asarray(X0).at[:, nx:].set(0.0)
+    X0 = np.array(X0, dtype=float)
+    X0[:, nx:] = 0.0
     xs, _ = dense_fn(params, X0, U, S)
-    return xs[:, -1, nx:]
+    return np.asarray(xs)[:, -1, nx:]
 
 
 def dense(model, sc, substeps, order, params, X0, U, S):
@@ -281,7 +283,6 @@ _LOCK = threading.Lock()
 def link_segment_points(model):
     """Two drawing points per link in its COM frame ``(links, 2, 2)``: the farthest pair among
     its joint anchors and contact points (the COM and one point for a leaf link)."""
-    import numpy as np
     segs = []
     for link in range(model.n_links):
         pts = [model.joint_anchor_child[j] for j in range(model.n_joints)
