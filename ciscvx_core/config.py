@@ -321,6 +321,14 @@ _TABLE = (
         ('refine_max_iterations', int, 300, (1, 1000000), 'refinement: SCP iteration limit'),
         ('refine_eps_px', float, 0.0, (0.0, 1e6), 'refinement: tolerance on J_px (0: eps_px); '
          'its J_ep tolerance is eps_ep'),
+        ('refine_prox_growth', float, 4.0, (1.0, 1e3), "refinement: the ratio test of "
+         "prox_growth on its proximal weight, with this factor, down to refine_prox_min_factor "
+         'w_px and shrinking above refine_prox_ratio_high (prox_ratio_low and '
+         'prox_max_factor as in Algorithm 1; 1: w_px fixed, the literal rule)'),
+        ('refine_prox_min_factor', float, 0.01, (1e-6, 1.0), 'refinement: the smallest '
+         'proximal weight of its ratio test, times w_px'),
+        ('refine_prox_ratio_high', float, 0.3, (0.0, 1e6), 'refinement: actual / predicted '
+         'merit decrease above which its proximal weight shrinks'),
         ('refine_after_stable', int, 20, (0, 1000000), 'refinement: enter it before Algorithm '
          '1 converges, at the first iterate whose contact modes (read as the refinement holds '
          'them) are those of the last this-many iterates, with delta <= refine_switch_ratio '
@@ -328,6 +336,10 @@ _TABLE = (
          '(0: only after Algorithm 1 converges, the literal rule)'),
         ('refine_switch_ratio', float, 5.0, (1.0, 1e6), 'refinement: the largest delta / '
          'delta_min at which refine_after_stable may enter it'),
+        ('refine_early_attempts', int, 3, (1, 1000), 'refinement entered early '
+         '(refine_after_stable): how many times; after a failed one Algorithm 1 goes on and, '
+         'while attempts are left, enters again once other contact modes than those that '
+         'failed have stood as long (1: once, then only after Algorithm 1 converges)'),
         ('refine_early_cost_rise', float, 1.0, (0.0, 1e6), 'refinement entered early '
          '(refine_after_stable): give it up, and let Algorithm 1 go on, at the first iterate '
          "whose cost exceeds Algorithm 1's at the stop by this fraction of it (0: never)"),

@@ -210,7 +210,12 @@ def _unsolvable_guess(problem, z0, bad):
         phase_ms={})
 
 
-def modes_stable(problem, settings):
+def _mode_key(fix):
+    """What identifies a ``modes.ModeFix`` reading: its contact and slide masks."""
+    return (fix.contact.tobytes(), fix.slide.tobytes())
+
+
+def modes_stable(problem, settings, exclude=()):
     """The early stop of Algorithm 1 into the refinement (``scp.run``'s ``stop_when``), or
     None when ``refine_after_stable`` is 0 (the literal rule: the refinement waits for line
     2's criteria) or the refinement is off.
@@ -219,21 +224,23 @@ def modes_stable(problem, settings):
     interval flight, stick or slide, as the refinement would hold them) and stops Algorithm 1 at
     the first iterate z_{j+1} whose modes have been the same for the last
     ``refine_after_stable`` iterates, solved at δ_j ≤ ``refine_switch_ratio`` · δ_min with its
-    linearized constraints held (J_ep ≤ ε_ep).
+    linearized constraints held (J_ep ≤ ε_ep). ``exclude``: readings (:func:`_mode_key`) an
+    earlier early refinement failed on; the hook does not stop on them again.
     """
     n = int(settings.refine_after_stable)
     if not settings.refine_modes or n <= 0:
         return None
     delta_max = settings.refine_switch_ratio * settings.delta_min
+    exclude = frozenset(exclude)
     seen = {'key': None, 'count': 0}
 
     def hook(state):
         fix = mode_fix(problem, problem.layout.unpack(state.z), settings.refine_min_load)
-        key = (fix.contact.tobytes(), fix.slide.tobytes())
+        key = _mode_key(fix)
         seen.update(count=seen['count'] + 1 if key == seen['key'] else 1, key=key)
         rec = state.records[-1]
         if (seen['count'] < n or rec.delta > delta_max * (1 + 1e-12)
-                or not rec.J_ep <= settings.eps_ep):
+                or not rec.J_ep <= settings.eps_ep or key in exclude):
             return ''
         return (f'contact modes ({", ".join(fix.describe())}) unchanged for {seen["count"]} '
                 f'iterations, delta={rec.delta:.3g} <= {delta_max:g}')
@@ -272,7 +279,9 @@ def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None):
     With ``refine_after_stable`` > 0 Algorithm 1 may stop early (:func:`modes_stable`); the
     refinement then starts from that iterate. If it converges, that is the plan (the
     refinement's criteria are its convergence test). If it fails (other than by a cancel or the
-    time limit), Algorithm 1 resumes where it stopped, without the early stop, and the
+    time limit), Algorithm 1 resumes where it stopped. While fewer than
+    ``refine_early_attempts`` early refinements have run, it may stop early again, on modes
+    other than those that failed; after the last one it goes on without the early stop, and the
     refinement runs again after it converges, as in the literal rule. ``stops``: one dict per
     run of Algorithm 1, ``{'iteration', 'reason', 'refinement', 'end'}`` (``reason`` '' and
     ``end`` 'criteria' when it ended by its own criteria)."""
@@ -284,8 +293,10 @@ def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None):
         state = scp.run(problem, scp.init(problem, z0, s.scp()), callback, should_stop,
                         stop_when=hook)
         res = scp.result(state)
-    refinement, compile_s, stops = None, 0.0, []
-    if res.early_stop:
+    refinement, compile_s, stops, failed = None, 0.0, [], []
+    while res.early_stop:
+        failed.append(_mode_key(mode_fix(problem, problem.layout.unpack(res.z),
+                                         s.refine_min_load)))
         combined, refinement, c = _refine(problem, res, callback, should_stop,
                                           stop_when=_cost_guard(s, res.cost))
         compile_s += c
@@ -296,15 +307,18 @@ def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None):
             status = Outcome.CONVERGED if refinement.used else refinement.status
             return (dataclasses.replace(combined, status=status), refinement, stops,
                     compile_s)
-        # the modes were not final: Algorithm 1 goes on from where it stopped
+        # the modes were not final: Algorithm 1 goes on from where it stopped, and may stop
+        # again on other modes while early entries are left (refine_early_attempts)
+        again = (modes_stable(problem, s, exclude=failed)
+                 if len(failed) < s.refine_early_attempts else None)
         ps = s.scp().replace(time_limit_s=_remaining(s, combined.solve_time_s))
         state = scp.run(problem, scp.resume(state, ps),
-                        scp.renumbered(callback, combined.iterations - res.iterations),
-                        should_stop)
+                        scp.renumbered(callback, combined.iterations - state.iteration),
+                        should_stop, stop_when=again)
         more = scp.result(state)
         res = dataclasses.replace(
             scp.chain(combined, more, used=True),
-            status=more.status,
+            status=more.status, early_stop=more.early_stop,
             message=f'{combined.message}; Algorithm 1 resumed: {more.message}')
         refinement = None
     stops.append(dict(iteration=res.iterations, reason='', refinement='',
@@ -319,7 +333,9 @@ def _refine(problem, res, callback=None, should_stop=None, stop_when=None):
     """Mode-fixed refinement: from Algorithm 1's iterate (converged, or stopped early by
     :func:`modes_stable`), fix the contact modes it found (``modes.mode_fix``) and run the
     prox-linear SCP at the fixed δ Algorithm 1 ended at (after an early stop: min(δ_j, δ_min))
-    until J_px and J_ep meet their tolerances. Returns ``(ScpResult, Refinement, compile
+    until J_px and J_ep meet their tolerances; with ``refine_prox_growth`` > 1 its proximal
+    weight follows the ratio test of ``scp.loop.prox_weight`` (J_px then read at the fixed
+    weight, ``scp.loop._converged_px``). Returns ``(ScpResult, Refinement, compile
     seconds)``: the combined result (iterations, history, times and phases of both runs) with
     the refined iterate when it converged, else Algorithm 1's iterate and the refinement's
     reason."""
@@ -334,6 +350,10 @@ def _refine(problem, res, callback=None, should_stop=None, stop_when=None):
                          time_limit_s=_remaining(s, res.solve_time_s),
                          max_iterations=int(s.refine_max_iterations),
                          eps_px=float(s.refine_eps_px or s.eps_px))
+    if s.refine_prox_growth > 1.0:
+        ps = ps.replace(prox_growth=float(s.refine_prox_growth),
+                        prox_min_factor=float(s.refine_prox_min_factor),
+                        prox_ratio_high=float(s.refine_prox_ratio_high))
     kw = {} if stop_when is None else dict(stop_when=stop_when)
     r2 = scp.solve(rp, res.z, ps, callback=scp.renumbered(callback, res.iterations),
                    should_stop=should_stop, **kw)

@@ -341,6 +341,13 @@ def test_modes_stable_fires_once_the_modes_stood_for_n_iterates_at_a_small_delta
     assert 'unchanged for 5 iterations, delta=0.005 <= 0.01' in ask(0.005)
     assert [ask(0.001, at=other), ask(0.001, at=other)] == ['', '']   # a new count
     assert ask(0.001, at=other).startswith('contact modes (S')
+    # a reading an earlier early refinement failed on is not stopped on again
+    from ciscvx_core.pipeline import _mode_key
+    failed = _mode_key(mode_fix(p, p.layout.unpack(z), base.refine_min_load))
+    hook = modes_stable(p, base.replace(refine_after_stable=3), exclude=[failed])
+    assert [ask(0.001) for _ in range(6)] == [''] * 6
+    assert [ask(0.001, at=other) for _ in range(2)] == ['', '']
+    assert ask(0.001, at=other).startswith('contact modes (S')
     # refine_switch_ratio 1: only at δ_min
     hook = modes_stable(p, base.replace(refine_after_stable=1, refine_switch_ratio=1.0))
     assert hook(SimpleNamespace(records=(_record(2e-3),), z=z)) == ''
@@ -361,7 +368,7 @@ def test_an_early_stop_refines_from_there_and_resumes_algorithm_1_when_that_fail
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=6,
                               refine_after_stable=1)
     model, task = _monopod_task(settings)
-    monkeypatch.setattr(pipeline, 'modes_stable', lambda problem, s: (
+    monkeypatch.setattr(pipeline, 'modes_stable', lambda problem, s, exclude=(): (
         lambda state: 'three' if state.iteration == 3 else ''))
     real_solve, runs = scp.solve, []
 
@@ -395,6 +402,79 @@ def test_an_early_stop_refines_from_there_and_resumes_algorithm_1_when_that_fail
         assert out.profile.algorithm1_end == 'criteria'
         assert 'Algorithm 1 resumed: reached max_iterations=6' in out.message
         assert out.profile.iterations_by_phase['refine'] == 1
+
+
+@pytest.mark.parametrize('attempts', [1, 2])
+def test_after_a_failed_early_refinement_algorithm_1_may_stop_again_on_other_modes(
+        monkeypatch, attempts):
+    """``refine_early_attempts``: a failed early refinement hands back to Algorithm 1 with a
+    new early stop that leaves out the modes that failed (here a hook that fires at iterations
+    3 and 5; every refinement fails), until that many early refinements have run; then
+    Algorithm 1 goes on to its own criteria (here the iteration limit), and the history
+    numbers every run in order."""
+    from ciscvx_core import pipeline, scp
+    from ciscvx_core.outcome import Outcome
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=6,
+                              refine_after_stable=1, refine_early_attempts=attempts)
+    model, task = _monopod_task(settings)
+    excluded = []
+
+    def fake_modes_stable(problem, s, exclude=()):
+        excluded.append(list(exclude))
+        return lambda state: 'stood' if state.iteration in (3, 5) else ''
+    monkeypatch.setattr(pipeline, 'modes_stable', fake_modes_stable)
+    real_solve, runs = scp.solve, []
+
+    def refine_solve(problem, z0, ps, callback=None, should_stop=None, stop_when=None):
+        out = real_solve(problem, z0, ps.replace(max_iterations=1), callback, should_stop)
+        runs.append(out)
+        return scp.ScpResult(**{**out.__dict__, 'status': Outcome.MAX_ITERATIONS,
+                                'message': 'fake max_iterations'})
+    monkeypatch.setattr(pipeline.scp, 'solve', refine_solve)
+    seen = []
+    out = pipeline.solve(task, settings, model=model, callback=seen.append)
+    assert len(runs) == attempts
+    assert [len(e) for e in excluded] == list(range(attempts))    # each failure left out
+    stops = [st['iteration'] for st in out.profile.early_stops]
+    assert stops == [3, 6][:attempts]          # iteration 5 of Algorithm 1 is 6th in all
+    assert out.iterations == 6 + attempts and out.status is Outcome.MAX_ITERATIONS
+    assert [r.iteration for r in out.history] == [r.iteration for r in seen] == list(
+        range(1, out.iterations + 1))
+    rules = [r.rule for r in out.history]
+    assert [k for k, r in enumerate(rules) if r == 'fixed'] == [3, 6][:attempts]
+    assert out.profile.iterations_by_phase['refine'] == attempts
+
+
+def test_the_refinement_runs_the_ratio_test_of_its_own_settings(monkeypatch):
+    """``refine_prox_growth`` > 1: the fixed-δ run's proximal weight follows the ratio test
+    with the refinement's factor, floor and upper ratio (Algorithm 1's stay as they are);
+    1: the weight stays w_px, the literal rule."""
+    from ciscvx_core import pipeline, scp
+    from ciscvx_core.outcome import Outcome
+    seen = []
+    monkeypatch.setattr(pipeline.scp, 'solve', lambda problem, z0, ps, **kw: seen.append(ps)
+                        or scp.ScpResult(status=Outcome.MAX_ITERATIONS, message='fake',
+                                         iterations=0,
+                                         z=z0, history=[], delta=ps.delta0, J_px=1.0,
+                                         J_ep=1.0, cost=1.0, solve_time_s=0.0, phase_ms={}))
+    for growth in (4.0, 1.0):
+        settings = SolverSettings(nodes=4, substeps=3, refine_prox_growth=growth,
+                                  refine_prox_min_factor=0.05, refine_prox_ratio_high=0.4)
+        model, task = _monopod_task(settings)
+        problem = pipeline.build_problem(task, settings, model)
+        z = problem.initial_guess()
+        res = scp.ScpResult(status=Outcome.CONVERGED, message='', iterations=1, z=z, history=[],
+                            delta=1e-3, J_px=0.0, J_ep=0.0, cost=0.0, solve_time_s=0.0,
+                            phase_ms={})
+        pipeline._refine(problem, res)
+        ps = seen[-1]
+        assert ps.fixed_delta and ps.w_px == settings.w_px
+        if growth > 1:
+            assert (ps.prox_growth, ps.prox_min_factor, ps.prox_ratio_high) == (4.0, 0.05, 0.4)
+        else:
+            assert (ps.prox_growth, ps.prox_min_factor, ps.prox_ratio_high) == (
+                1.0, settings.prox_min_factor, settings.prox_ratio_high)
+        assert ps.prox_ratio_low == settings.prox_ratio_low
 
 
 def test_the_cost_guard_of_an_early_refinement():

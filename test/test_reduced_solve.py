@@ -41,7 +41,9 @@ def test_reduced_monopod_converges_and_verifies(reduced):
     assert ver.goal_distance <= settings.tol_goal
     last = result.history[-1]           # the refinement's, at δ_min, by its criteria
     assert last.delta <= settings.delta_min * (1 + 1e-9)
-    assert last.J_px <= settings.eps_px and last.J_ep <= settings.eps_ep
+    # J_px at the fixed weight (the ratio test of refine_prox_growth may have moved w_px)
+    assert last.J_px * (last.w_px / settings.w_px) ** 2 <= settings.eps_px
+    assert last.J_ep <= settings.eps_ep
 
 
 def test_reduced_monopod_refinement_holds_the_modes_of_algorithm_1(reduced):
@@ -138,3 +140,36 @@ def test_reduced_monopod_summary_has_the_phase_profile_and_one_history_row_per_i
     from ciscvx_core.plots import convergence_figure
     marks = [a.text for a in convergence_figure(rows).layout.annotations]
     assert 'mode-fixed refinement' in marks
+
+
+def test_reduced_monopod_refinement_ratio_test_converges_in_fewer_iterations_than_fixed_w_px(
+        reduced):
+    """From the same early stop of Algorithm 1, the refinement with the ratio test on its
+    proximal weight (``refine_prox_growth``, the default) and with w_px fixed (1, the literal
+    rule) both converge to plans that verify, with torques within 2 %; the ratio test takes
+    fewer iterations."""
+    from ciscvx_core import scp
+    from ciscvx_core.pipeline import _refine, modes_stable
+    from ciscvx_core.transcription.trajectory import verify
+    task, settings, model, result = reduced
+    assert settings.refine_prox_growth > 1.0 and settings.refine_after_stable > 0
+    problem = build_problem(task, settings, model)
+    state = scp.run(problem, scp.init(problem, problem.initial_guess(), settings.scp()),
+                    stop_when=modes_stable(problem, settings))
+    alg1 = scp.result(state)
+    assert alg1.early_stop
+    out = {}
+    for growth in (settings.refine_prox_growth, 1.0):
+        p = build_problem(task, settings.replace(refine_prox_growth=growth), model)
+        combined, refinement, _ = _refine(p, alg1)
+        assert refinement.used, refinement.message
+        sol = p.layout.unpack(combined.z)
+        assert verify(p, sol).passed
+        aug = p.aug
+        torque = (sol['Xm'][-1, aug.cost] - sol['Xp'][0, aug.cost]) * p.scales.cost
+        out[growth] = (refinement.iterations, torque * p.scales.t_nominal,
+                       [r.w_px for r in combined.history[alg1.iterations:]])
+    (n_ratio, torque_ratio, w_ratio), (n_fixed, torque_fixed, w_fixed) = out.values()
+    assert set(w_fixed) == {settings.w_px} and min(w_ratio) < settings.w_px
+    assert n_ratio < n_fixed
+    assert torque_ratio == pytest.approx(torque_fixed, rel=0.02)
