@@ -215,6 +215,12 @@ _TABLE = (
          'ground those of static balance (least-squares accelerations at v = 0, in the '
          'friction cone) at both ends, and the first node has no impulse, instead of zero '
          "torques and the sampled forces (false: Sec. VI's guess)"),
+        ('restart_start_stall', int, 50, (0, 100000), 'restart from the static, '
+         'impulse-free start (guess_start_static and start_no_impulse) when, in the last this '
+         'many iterations of the first run of Algorithm 1, at least 60 % ended with J_ep above '
+         '100 eps_ep and the worst row on the first interval\'s dynamics: the relaxation '
+         'launched the robot from its fixed start and that interval cannot be met from there; '
+         'the restart gets what is left of max_iterations (0: off, the literal rule)'),
         ('start_no_impulse', bool, False, None, 'a start at rest (initial qvel zero) has '
          'no impact: the first node\'s impulses and impulse multipliers are fixed at zero '
          '(the unique solution of the impact conditions (6) at v- = 0), so the relaxation '
@@ -329,6 +335,13 @@ _TABLE = (
          'proximal weight of its ratio test, times w_px'),
         ('refine_prox_ratio_high', float, 0.3, (0.0, 1e6), 'refinement: actual / predicted '
          'merit decrease above which its proximal weight shrinks'),
+        ('refine_verify_retries', int, 0, (0, 10), 'refinement: when the plan converged at '
+         'the nodes but fails the continuous-time verification, refine it again from there at '
+         'most this many times, with refine_lift and refine_slip divided by '
+         'refine_retry_factor once more each time, until it verifies (the tolerances stay; '
+         '0: off, the plan is reported verification_failed at once)'),
+        ('refine_retry_factor', float, 3.0, (1.0, 100.0), 'refinement: the factor a retry of '
+         'refine_verify_retries divides refine_lift and refine_slip by'),
         ('refine_after_stable', int, 20, (0, 1000000), 'refinement: enter it before Algorithm '
          '1 converges, at the first iterate whose contact modes (read as the refinement holds '
          'them) are those of the last this-many iterates, with delta <= refine_switch_ratio '

@@ -154,19 +154,31 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
     if bad:                                  # no SCP from it: the answer is a typed failure
         res, refinement, stops = _unsolvable_guess(problem, z0, bad), None, []
     else:
-        res, refinement, stops, refine_compile_s = _algorithm1_and_refinement(
+        res, refinement, stops, refine_compile_s, problem = _algorithm1_and_refinement(
             problem, z0, callback, should_stop)
         compile_s += refine_compile_s
+        settings = _reported_settings(problem.settings, settings)
     sol = problem.layout.unpack(res.z)
     t0 = time.perf_counter()
-    plan = plan_from_solution(problem, sol)
     verification = verify(problem, sol)
+    verify_ms = 1e3 * (time.perf_counter() - t0)
+    retried = ''
+    if res.status is Outcome.CONVERGED and not verification.passed:
+        res, refinement, verification, c, ms, retried = _tighter_refinements(
+            problem, res, refinement, verification, callback, should_stop)
+        compile_s += c
+        verify_ms += ms
+        sol = problem.layout.unpack(res.z)
+    t0 = time.perf_counter()
+    plan = plan_from_solution(problem, sol)
     phase_ms = dict(res.phase_ms)
-    phase_ms['verify'] = 1e3 * (time.perf_counter() - t0)
+    phase_ms['verify'] = verify_ms + 1e3 * (time.perf_counter() - t0)
     status, message = Outcome(res.status), res.message
     if status is Outcome.CONVERGED and not verification.passed:
         status = Outcome.VERIFICATION_FAILED
         message = 'converged at the nodes, but ' + verification.report
+        if retried:
+            message += f' ({retried})'
     if refinement is not None and not refinement.used:
         message += f' (mode-fixed refinement not used: {refinement.message})'
     aug = problem.aug
@@ -247,6 +259,86 @@ def modes_stable(problem, settings, exclude=()):
     return hook
 
 
+START_STALL_SHARE = 0.6   # of the window's iterations, for start_stalled
+
+
+def start_stalled(problem, settings):
+    """The restart's hook of Algorithm 1 (``scp.run``'s ``stop_when``), or None when
+    ``restart_start_stall`` is 0 or the start settings it restarts with are both on already.
+
+    It fires when, in the last ``restart_start_stall`` iterations, at least
+    :data:`START_STALL_SHARE` of them ended with J_ep > 100 ε_ep and the worst row on the first
+    interval's dynamics (``dynamics[k=0, …]``): the relaxation has launched the robot from its
+    fixed start, and the linearized rows of that interval cannot be met from there (the
+    monopod's stall on the first interval's non-penetration integral). The solve then starts
+    again from the static, impulse-free start (:func:`_restart_from_static_start`)."""
+    n = int(settings.restart_start_stall)
+    if n <= 0 or (settings.start_no_impulse and settings.guess_start_static):
+        return None
+    floor = 100.0 * settings.eps_ep
+    marks = collections.deque(maxlen=n)
+
+    def hook(state):
+        rec = state.records[-1]
+        marks.append(rec.J_ep > floor and rec.worst_row.startswith('dynamics[k=0,'))
+        hits = sum(marks)
+        if len(marks) < n or hits < START_STALL_SHARE * n:
+            return ''
+        hook.fired = True
+        return (f'J_ep above {floor:g} with the worst row on the first interval in {hits} of '
+                f'the last {n} iterations ({rec.worst_row}, J_ep={rec.J_ep:.3g})')
+    hook.fired = False
+    return hook
+
+
+def _first_reason(*hooks):
+    """One ``stop_when`` of several (None ones left out): the first non-empty reason."""
+    hooks = [h for h in hooks if h is not None]
+    if not hooks:
+        return None
+    if len(hooks) == 1:
+        return hooks[0]
+    return lambda state: next((r for r in (h(state) for h in hooks) if r), '')
+
+
+def _reported_settings(ran, given):
+    """The settings a result reports: ``given``, with the start settings of a restart
+    (:func:`_restart_from_static_start`) when ``ran`` carries them."""
+    if ran.start_no_impulse == given.start_no_impulse and \
+            ran.guess_start_static == given.guess_start_static:
+        return given
+    return given.replace(start_no_impulse=ran.start_no_impulse,
+                         guess_start_static=ran.guess_start_static)
+
+
+def _restart_from_static_start(problem, res, callback=None, should_stop=None):
+    """After :func:`start_stalled` stopped Algorithm 1: solve again, from Sec. VI's guess with
+    the first interval in static balance and no impulse at the first node
+    (``guess_start_static`` and ``start_no_impulse``), within what is left of
+    ``max_iterations`` and ``time_limit_s``. Returns :func:`_algorithm1_and_refinement`'s
+    tuple, the result chaining both runs (history numbered on, its status the second run's),
+    the stops of both and the second run's problem."""
+    s = problem.settings
+    left = max(int(s.max_iterations) - res.iterations, 1)
+    again = s.replace(start_no_impulse=True, guess_start_static=True, max_iterations=left,
+                      time_limit_s=_remaining(s, res.solve_time_s))
+    rp = build_problem(problem.task, again, problem.model)
+    t0 = time.perf_counter()
+    z0 = rp.initial_guess()
+    rp.warmup(z0)
+    compile_s = time.perf_counter() - t0
+    res2, refinement, stops, c, rp = _algorithm1_and_refinement(
+        rp, z0, scp.renumbered(callback, res.iterations), should_stop, restart=False)
+    n1 = res.iterations
+    combined = dataclasses.replace(
+        scp.chain(res, res2, used=True, label='restarted from the static, impulse-free start:'),
+        status=res2.status, early_stop=res2.early_stop)
+    first = dict(iteration=n1, reason=res.early_stop, refinement='restarted from the static, '
+                 'impulse-free start', end='start_stall')
+    stops = [first] + [dict(st, iteration=st['iteration'] + n1) for st in stops]
+    return combined, refinement, stops, compile_s + c, rp
+
+
 def _cost_guard(settings, cost):
     """``stop_when`` of a refinement entered early: a reason once an iterate's cost exceeds
     ``cost`` (Algorithm 1's at the stop) by ``refine_early_cost_rise`` · |cost|; None when the
@@ -272,9 +364,14 @@ def _remaining(settings, spent_s):
     return 0.0
 
 
-def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None):
+def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None, restart=True):
     """Algorithm 1, then the mode-fixed refinement; returns ``(ScpResult, Refinement or None,
-    stops, compile seconds)``, the result chaining every run.
+    stops, compile seconds, problem)``, the result chaining every run, ``problem`` the one its
+    iterate belongs to (another one after a restart).
+
+    With ``restart_start_stall`` > 0 (and ``restart``) the first run of Algorithm 1 may also be
+    stopped by :func:`start_stalled`; the solve then starts again from the static,
+    impulse-free start (:func:`_restart_from_static_start`).
 
     With ``refine_after_stable`` > 0 Algorithm 1 may stop early (:func:`modes_stable`); the
     refinement then starts from that iterate. If it converges, that is the plan (the
@@ -286,13 +383,16 @@ def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None):
     run of Algorithm 1, ``{'iteration', 'reason', 'refinement', 'end'}`` (``reason`` '' and
     ``end`` 'criteria' when it ended by its own criteria)."""
     s = problem.settings
-    hook = modes_stable(problem, s)
+    stall = start_stalled(problem, s) if restart else None
+    hook = _first_reason(stall, modes_stable(problem, s))
     if hook is None:                       # the literal rule
         res, state = scp.solve(problem, z0, s.scp(), callback, should_stop), None
     else:
         state = scp.run(problem, scp.init(problem, z0, s.scp()), callback, should_stop,
                         stop_when=hook)
         res = scp.result(state)
+    if stall is not None and stall.fired:
+        return _restart_from_static_start(problem, res, callback, should_stop)
     refinement, compile_s, stops, failed = None, 0.0, [], []
     while res.early_stop:
         failed.append(_mode_key(mode_fix(problem, problem.layout.unpack(res.z),
@@ -306,7 +406,7 @@ def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None):
         if refinement.used or refinement.status in (Outcome.CANCELED, Outcome.TIME_LIMIT):
             status = Outcome.CONVERGED if refinement.used else refinement.status
             return (dataclasses.replace(combined, status=status), refinement, stops,
-                    compile_s)
+                    compile_s, problem)
         # the modes were not final: Algorithm 1 goes on from where it stopped, and may stop
         # again on other modes while early entries are left (refine_early_attempts)
         again = (modes_stable(problem, s, exclude=failed)
@@ -326,7 +426,7 @@ def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None):
     if s.refine_modes and res.status is Outcome.CONVERGED:
         res, refinement, c = _refine(problem, res, callback, should_stop)
         compile_s += c
-    return res, refinement, stops, compile_s
+    return res, refinement, stops, compile_s, problem
 
 
 def _refine(problem, res, callback=None, should_stop=None, stop_when=None):
@@ -365,6 +465,49 @@ def _refine(problem, res, callback=None, should_stop=None, stop_when=None):
     return combined, Refinement(status=r2.status, message=message,
                                 iterations=r2.iterations, modes=tuple(fix.describe()),
                                 used=used, abandoned=abandoned), compile_s
+
+
+def _tighter_refinements(problem, res, refinement, verification, callback=None,
+                         should_stop=None):
+    """After a solve that converged at the nodes but failed the continuous-time verification:
+    refine again from its iterate, at most ``refine_verify_retries`` times, each time with the
+    stance bounds ``refine_lift`` and ``refine_slip`` divided by ``refine_retry_factor`` once
+    more, until a plan verifies. The verification's tolerances are not touched; only the
+    refinement holds a loaded foot closer to the terrain and to sticking between nodes, where
+    the pairs' products (φⁿ·sd, φⁿ·|λ|, eq. 8) are measured. A retry replaces the plan only
+    when its refinement converged; one that did not ends the retries, its iterations counted
+    in the result and its reason in the note. Returns ``(ScpResult, Refinement, Verification, compile
+    seconds, verification ms, note)``, the note '' when no retry ran; unchanged
+    when the setting is 0 or the refinement is off."""
+    s = problem.settings
+    compile_s, verify_ms, note = 0.0, 0.0, ''
+    if not s.refine_modes or s.refine_verify_retries <= 0:
+        return res, refinement, verification, compile_s, verify_ms, note
+    for k in range(1, int(s.refine_verify_retries) + 1):
+        if should_stop is not None and should_stop():
+            break
+        scale = float(s.refine_retry_factor) ** k
+        tight = s.replace(refine_lift=s.refine_lift / scale, refine_slip=s.refine_slip / scale)
+        rp = build_problem(problem.task, tight, problem.model)
+        combined, retry, c = _refine(rp, res, callback, should_stop)
+        compile_s += c
+        if not retry.used:           # its iterations count; the plan stays the one before
+            note = (f'{note}; ' if note else '') + (
+                f'a refinement with refine_lift and refine_slip / {scale:g} after the '
+                f'verification failed did not converge ({retry.message})')
+            res = dataclasses.replace(combined, message=f'{combined.message}; {note}')
+            break
+        t0 = time.perf_counter()
+        checked = verify(problem, problem.layout.unpack(combined.z))
+        verify_ms += 1e3 * (time.perf_counter() - t0)
+        note = (f'refined again with refine_lift and refine_slip / {scale:g} after the '
+                f'verification failed ({verification.report})')
+        res = dataclasses.replace(combined, message=f'{combined.message}; {note}')
+        refinement = dataclasses.replace(retry, message=f'{retry.message}; {note}')
+        verification = checked
+        if checked.passed:
+            break
+    return res, refinement, verification, compile_s, verify_ms, note
 
 
 PRELOAD_CLEARANCE = 1e-3   # m: the preload task's lowest contact point above the terrain

@@ -181,7 +181,8 @@ def test_a_verification_failure_keeps_the_refinement_note(monkeypatch):
     note before)."""
     from ciscvx_core import pipeline, scp
     from ciscvx_core.outcome import Outcome
-    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, refine_after_stable=0)
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, refine_after_stable=0,
+                              refine_verify_retries=0, restart_start_stall=0)
     model, task = _monopod_task(settings)
     stages = []
 
@@ -199,6 +200,62 @@ def test_a_verification_failure_keeps_the_refinement_note(monkeypatch):
     assert out.message.startswith('converged at the nodes, but ')
     assert out.message.endswith('(mode-fixed refinement not used: fake max_iterations)')
     assert out.refinement.status == 'max_iterations' and not out.refinement.used
+
+
+@pytest.mark.parametrize('retries, passes_at', [(2, 3), (1, None), (1, 'retry fails')])
+def test_a_plan_that_fails_the_verification_is_refined_again_with_tighter_stance_bounds(
+        monkeypatch, retries, passes_at):
+    """``refine_verify_retries``: a plan that converged at the nodes but fails the verification
+    is refined again from its iterate, each retry with ``refine_lift`` and ``refine_slip``
+    divided by ``refine_retry_factor`` once more, until one verifies (then the solve is
+    ``converged``) or the retries run out (``verification_failed``, the last retry's plan and
+    report). The verification's tolerances never change."""
+    from ciscvx_core import pipeline, scp
+    from ciscvx_core.outcome import Outcome
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, refine_after_stable=0,
+                              refine_verify_retries=retries, refine_retry_factor=3.0,
+                              restart_start_stall=0)
+    model, task = _monopod_task(settings)
+    bounds, checks = [], []
+
+    def fake_solve(problem, z0, ps, callback=None, should_stop=None):
+        status = Outcome.CONVERGED
+        if ps.fixed_delta:
+            bounds.append((problem.params['stance_lift'], problem.params['stance_eps']))
+            if passes_at == 'retry fails' and len(bounds) > 1:
+                status = Outcome.MAX_ITERATIONS
+        return scp.ScpResult(status=status, message=f'fake {status.value}', iterations=1,
+                             z=np.array(z0), history=[], delta=1e-3, J_px=0.0, J_ep=0.0,
+                             cost=0.0, solve_time_s=0.0, phase_ms={}, best_iteration=0)
+    real_verify = pipeline.verify
+
+    def fake_verify(problem, sol):
+        checks.append(problem.settings)
+        out = real_verify(problem, sol)
+        ok = len(checks) == passes_at
+        return dataclasses.replace(out, passed=ok, report='fine' if ok else f'miss {len(checks)}')
+    monkeypatch.setattr(pipeline.scp, 'solve', fake_solve)
+    monkeypatch.setattr(pipeline, 'verify', fake_verify)
+    out = pipeline.solve(task, settings, model=model)
+    lift, slip = settings.refine_lift, settings.refine_slip
+    expected = [(lift / 3.0 ** k, slip / 3.0 ** k) for k in range(retries + 1)]
+    np.testing.assert_allclose(bounds, expected, rtol=1e-12)
+    assert all(c == settings for c in checks)
+    if passes_at == 'retry fails':          # the failed retry's iteration counts, no new check
+        assert len(checks) == 1 and out.iterations == 3
+        assert out.status is Outcome.VERIFICATION_FAILED and out.verification.report == 'miss 1'
+        assert out.message.startswith('converged at the nodes, but miss 1 (a refinement with '
+                                      'refine_lift and refine_slip / 3 after the verification '
+                                      'failed did not converge (fake max_iterations))')
+        return
+    assert len(checks) == retries + 1 and out.refinement.used
+    if passes_at:
+        assert out.status is Outcome.CONVERGED and out.verification.passed
+        assert 'refine_slip / 9 after the verification failed (miss 2)' in out.message
+    else:
+        assert out.status is Outcome.VERIFICATION_FAILED and out.verification.report == 'miss 2'
+        assert out.message.startswith('converged at the nodes, but miss 2 (refined again')
+        assert 'refine_slip / 3 after the verification failed (miss 1)' in out.message
 
 
 def test_a_new_mode_fix_is_a_new_problem_on_the_same_compiled_kernel(refinement_problem):
@@ -366,7 +423,7 @@ def test_an_early_stop_refines_from_there_and_resumes_algorithm_1_when_that_fail
     from ciscvx_core import pipeline, scp
     from ciscvx_core.outcome import Outcome
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=6,
-                              refine_after_stable=1)
+                              refine_after_stable=1, refine_verify_retries=0)
     model, task = _monopod_task(settings)
     monkeypatch.setattr(pipeline, 'modes_stable', lambda problem, s, exclude=(): (
         lambda state: 'three' if state.iteration == 3 else ''))
@@ -475,6 +532,76 @@ def test_the_refinement_runs_the_ratio_test_of_its_own_settings(monkeypatch):
             assert (ps.prox_growth, ps.prox_min_factor, ps.prox_ratio_high) == (
                 1.0, settings.prox_min_factor, settings.prox_ratio_high)
         assert ps.prox_ratio_low == settings.prox_ratio_low
+
+
+def test_start_stalled_fires_on_a_window_of_first_interval_rows_above_100_eps_ep():
+    """The restart's hook counts, over the last ``restart_start_stall`` iterations, those that
+    ended with J_ep > 100 ε_ep and the worst row on the first interval's dynamics, and fires
+    once they are at least 60 % of the window; other rows, a small J_ep, 0 (the literal rule)
+    or the start settings already on: no firing, or no hook."""
+    from ciscvx_core.pipeline import start_stalled
+    base = SolverSettings(restart_start_stall=10)
+    assert start_stalled(None, base.replace(restart_start_stall=0)) is None
+    assert start_stalled(None, base.replace(start_no_impulse=True,
+                                            guess_start_static=True)) is None
+    hook = start_stalled(None, base)
+
+    def ask(row, J_ep=4e-3):
+        rec = dataclasses.replace(_record(1e-2, J_ep=J_ep), worst_row=row)
+        return hook(SimpleNamespace(records=(rec,)))
+    first, later = 'dynamics[k=0, i=17]', 'dynamics[k=1, i=17]'
+    assert [ask(first) for _ in range(5)] == [''] * 5            # the window is not full
+    others = [ask(later), ask(first, J_ep=5e-4), ask('theta[k=0, i=2]'), ask(later), ask(later)]
+    assert others == [''] * 5 and not hook.fired                 # 5 of 10: below 60 %
+    hook = start_stalled(None, base)
+    out = [ask(later) for _ in range(4)] + [ask(first) for _ in range(6)]
+    assert out[:9] == [''] * 9 and hook.fired                    # 6 of 10 on the 10th
+    assert '6 of the last 10 iterations (dynamics[k=0, i=17], J_ep=0.004)' in out[9]
+
+
+def test_a_start_stall_restarts_the_solve_from_the_static_impulse_free_start(monkeypatch):
+    """Algorithm 1 stopped by the restart's hook (here: it fires at iteration 3): the solve
+    starts again from the static, impulse-free start within what is left of max_iterations;
+    the result chains both runs (history numbered in order, the second run's status), names
+    the restart among its early stops and reports the start settings it ran with."""
+    from ciscvx_core import pipeline
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=8,
+                              refine_modes=False)
+    model, task = _monopod_task(settings)
+
+    def fake_stalled(problem, s):
+        if s.start_no_impulse and s.guess_start_static:
+            return None
+
+        def hook(state):
+            if state.iteration == 3:
+                hook.fired = True
+                return 'stalled'
+            return ''
+        hook.fired = False
+        return hook
+    monkeypatch.setattr(pipeline, 'start_stalled', fake_stalled)
+    built, real_build = [], pipeline.build_problem
+
+    def build(task, s, model=None, modes=None):
+        built.append(s)
+        return real_build(task, s, model, modes)
+    monkeypatch.setattr(pipeline, 'build_problem', build)
+    seen = []
+    out = pipeline.solve(task, settings, model=model, callback=seen.append)
+    restarted = built[-1]
+    assert restarted.start_no_impulse and restarted.guess_start_static
+    assert restarted.max_iterations == settings.max_iterations - 3
+    assert out.settings == settings.replace(start_no_impulse=True, guess_start_static=True)
+    assert out.iterations == len(out.history) and 3 < out.iterations <= settings.max_iterations
+    assert [r.iteration for r in out.history] == [r.iteration for r in seen] == list(
+        range(1, out.iterations + 1))
+    assert out.history[3].delta == settings.delta0              # a fresh homotopy
+    stop = out.profile.early_stops[0]
+    assert stop == dict(iteration=3, reason='stalled',
+                        refinement='restarted from the static, impulse-free start')
+    assert 'restarted from the static, impulse-free start:' in out.message
+    np.testing.assert_allclose(out.plan.contact_impulse[0], 0.0, atol=1e-9)   # at rest
 
 
 def test_the_cost_guard_of_an_early_refinement():
