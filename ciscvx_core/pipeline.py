@@ -476,9 +476,9 @@ def _tighter_refinements(problem, res, refinement, verification, callback=None,
     refinement holds a loaded foot closer to the terrain and to sticking between nodes, where
     the pairs' products (φⁿ·sd, φⁿ·|λ|, eq. 8) are measured. A retry replaces the plan only
     when its refinement converged; one that did not ends the retries, its iterations counted
-    in the result and its reason in the note. Returns ``(ScpResult, Refinement, Verification, compile
-    seconds, verification ms, note)``, the note '' when no retry ran; unchanged
-    when the setting is 0 or the refinement is off."""
+    in the result and its reason in the note. Returns ``(ScpResult, Refinement,
+    Verification, compile seconds, verification ms, note)``, the note '' when no retry ran;
+    unchanged when the setting is 0 or the refinement is off."""
     s = problem.settings
     compile_s, verify_ms, note = 0.0, 0.0, ''
     if not s.refine_modes or s.refine_verify_retries <= 0:
