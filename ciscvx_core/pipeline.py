@@ -262,7 +262,7 @@ def modes_stable(problem, settings, exclude=()):
 START_STALL_SHARE = 0.6   # of the window's iterations, for start_stalled
 
 
-def start_stalled(problem, settings):
+def start_stalled(settings):
     """The restart's hook of Algorithm 1 (``scp.run``'s ``stop_when``), or None when
     ``restart_start_stall`` is 0 or the start settings it restarts with are both on already.
 
@@ -383,7 +383,7 @@ def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None, res
     run of Algorithm 1, ``{'iteration', 'reason', 'refinement', 'end'}`` (``reason`` '' and
     ``end`` 'criteria' when it ended by its own criteria)."""
     s = problem.settings
-    stall = start_stalled(problem, s) if restart else None
+    stall = start_stalled(s) if restart else None
     hook = _first_reason(stall, modes_stable(problem, s))
     if hook is None:                       # the literal rule
         res, state = scp.solve(problem, z0, s.scp(), callback, should_stop), None

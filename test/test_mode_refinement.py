@@ -541,10 +541,9 @@ def test_start_stalled_fires_on_a_window_of_first_interval_rows_above_100_eps_ep
     or the start settings already on: no firing, or no hook."""
     from ciscvx_core.pipeline import start_stalled
     base = SolverSettings(restart_start_stall=10)
-    assert start_stalled(None, base.replace(restart_start_stall=0)) is None
-    assert start_stalled(None, base.replace(start_no_impulse=True,
-                                            guess_start_static=True)) is None
-    hook = start_stalled(None, base)
+    assert start_stalled(base.replace(restart_start_stall=0)) is None
+    assert start_stalled(base.replace(start_no_impulse=True, guess_start_static=True)) is None
+    hook = start_stalled(base)
 
     def ask(row, J_ep=4e-3):
         rec = dataclasses.replace(_record(1e-2, J_ep=J_ep), worst_row=row)
@@ -553,7 +552,7 @@ def test_start_stalled_fires_on_a_window_of_first_interval_rows_above_100_eps_ep
     assert [ask(first) for _ in range(5)] == [''] * 5            # the window is not full
     others = [ask(later), ask(first, J_ep=5e-4), ask('theta[k=0, i=2]'), ask(later), ask(later)]
     assert others == [''] * 5 and not hook.fired                 # 5 of 10: below 60 %
-    hook = start_stalled(None, base)
+    hook = start_stalled(base)
     out = [ask(later) for _ in range(4)] + [ask(first) for _ in range(6)]
     assert out[:9] == [''] * 9 and hook.fired                    # 6 of 10 on the 10th
     assert '6 of the last 10 iterations (dynamics[k=0, i=17], J_ep=0.004)' in out[9]
@@ -569,7 +568,7 @@ def test_a_start_stall_restarts_the_solve_from_the_static_impulse_free_start(mon
                               refine_modes=False)
     model, task = _monopod_task(settings)
 
-    def fake_stalled(problem, s):
+    def fake_stalled(s):
         if s.start_no_impulse and s.guess_start_static:
             return None
 
