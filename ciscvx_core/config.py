@@ -335,13 +335,6 @@ _TABLE = (
          'proximal weight of its ratio test, times w_px'),
         ('refine_prox_ratio_high', float, 0.3, (0.0, 1e6), 'refinement: actual / predicted '
          'merit decrease above which its proximal weight shrinks'),
-        ('refine_verify_retries', int, 0, (0, 10), 'refinement: when the plan converged at '
-         'the nodes but fails the continuous-time verification, refine it again from there at '
-         'most this many times, with refine_lift and refine_slip divided by '
-         'refine_retry_factor once more each time, until it verifies (the tolerances stay; '
-         '0: off, the plan is reported verification_failed at once)'),
-        ('refine_retry_factor', float, 3.0, (1.0, 100.0), 'refinement: the factor a retry of '
-         'refine_verify_retries divides refine_lift and refine_slip by'),
         ('refine_after_stable', int, 20, (0, 1000000), 'refinement: enter it before Algorithm '
          '1 converges, at the first iterate whose contact modes (read as the refinement holds '
          'them) are those of the last this-many iterates, with delta <= refine_switch_ratio '

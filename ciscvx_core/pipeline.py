@@ -160,25 +160,14 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
         settings = _reported_settings(problem.settings, settings)
     sol = problem.layout.unpack(res.z)
     t0 = time.perf_counter()
-    verification = verify(problem, sol)
-    verify_ms = 1e3 * (time.perf_counter() - t0)
-    retried = ''
-    if res.status is Outcome.CONVERGED and not verification.passed:
-        res, refinement, verification, c, ms, retried = _tighter_refinements(
-            problem, res, refinement, verification, callback, should_stop)
-        compile_s += c
-        verify_ms += ms
-        sol = problem.layout.unpack(res.z)
-    t0 = time.perf_counter()
     plan = plan_from_solution(problem, sol)
+    verification = verify(problem, sol)
     phase_ms = dict(res.phase_ms)
-    phase_ms['verify'] = verify_ms + 1e3 * (time.perf_counter() - t0)
+    phase_ms['verify'] = 1e3 * (time.perf_counter() - t0)
     status, message = Outcome(res.status), res.message
     if status is Outcome.CONVERGED and not verification.passed:
         status = Outcome.VERIFICATION_FAILED
         message = 'converged at the nodes, but ' + verification.report
-        if retried:
-            message += f' ({retried})'
     if refinement is not None and not refinement.used:
         message += f' (mode-fixed refinement not used: {refinement.message})'
     aug = problem.aug
@@ -302,11 +291,8 @@ def _first_reason(*hooks):
 
 
 def _reported_settings(ran, given):
-    """The settings a result reports: ``given``, with the start settings of a restart
-    (:func:`_restart_from_static_start`) when ``ran`` carries them."""
-    if ran.start_no_impulse == given.start_no_impulse and \
-            ran.guess_start_static == given.guess_start_static:
-        return given
+    """The settings a result reports: ``given``, with the start settings ``ran`` had (those of
+    a restart, :func:`_restart_from_static_start`, or ``given``'s own)."""
     return given.replace(start_no_impulse=ran.start_no_impulse,
                          guess_start_static=ran.guess_start_static)
 
@@ -465,49 +451,6 @@ def _refine(problem, res, callback=None, should_stop=None, stop_when=None):
     return combined, Refinement(status=r2.status, message=message,
                                 iterations=r2.iterations, modes=tuple(fix.describe()),
                                 used=used, abandoned=abandoned), compile_s
-
-
-def _tighter_refinements(problem, res, refinement, verification, callback=None,
-                         should_stop=None):
-    """After a solve that converged at the nodes but failed the continuous-time verification:
-    refine again from its iterate, at most ``refine_verify_retries`` times, each time with the
-    stance bounds ``refine_lift`` and ``refine_slip`` divided by ``refine_retry_factor`` once
-    more, until a plan verifies. The verification's tolerances are not touched; only the
-    refinement holds a loaded foot closer to the terrain and to sticking between nodes, where
-    the pairs' products (φⁿ·sd, φⁿ·|λ|, eq. 8) are measured. A retry replaces the plan only
-    when its refinement converged; one that did not ends the retries, its iterations counted
-    in the result and its reason in the note. Returns ``(ScpResult, Refinement,
-    Verification, compile seconds, verification ms, note)``, the note '' when no retry ran;
-    unchanged when the setting is 0 or the refinement is off."""
-    s = problem.settings
-    compile_s, verify_ms, note = 0.0, 0.0, ''
-    if not s.refine_modes or s.refine_verify_retries <= 0:
-        return res, refinement, verification, compile_s, verify_ms, note
-    for k in range(1, int(s.refine_verify_retries) + 1):
-        if should_stop is not None and should_stop():
-            break
-        scale = float(s.refine_retry_factor) ** k
-        tight = s.replace(refine_lift=s.refine_lift / scale, refine_slip=s.refine_slip / scale)
-        rp = build_problem(problem.task, tight, problem.model)
-        combined, retry, c = _refine(rp, res, callback, should_stop)
-        compile_s += c
-        if not retry.used:           # its iterations count; the plan stays the one before
-            note = (f'{note}; ' if note else '') + (
-                f'a refinement with refine_lift and refine_slip / {scale:g} after the '
-                f'verification failed did not converge ({retry.message})')
-            res = dataclasses.replace(combined, message=f'{combined.message}; {note}')
-            break
-        t0 = time.perf_counter()
-        checked = verify(problem, problem.layout.unpack(combined.z))
-        verify_ms += 1e3 * (time.perf_counter() - t0)
-        note = (f'refined again with refine_lift and refine_slip / {scale:g} after the '
-                f'verification failed ({verification.report})')
-        res = dataclasses.replace(combined, message=f'{combined.message}; {note}')
-        refinement = dataclasses.replace(retry, message=f'{retry.message}; {note}')
-        verification = checked
-        if checked.passed:
-            break
-    return res, refinement, verification, compile_s, verify_ms, note
 
 
 PRELOAD_CLEARANCE = 1e-3   # m: the preload task's lowest contact point above the terrain

@@ -182,7 +182,7 @@ def test_a_verification_failure_keeps_the_refinement_note(monkeypatch):
     from ciscvx_core import pipeline, scp
     from ciscvx_core.outcome import Outcome
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, refine_after_stable=0,
-                              refine_verify_retries=0, restart_start_stall=0)
+                              restart_start_stall=0)
     model, task = _monopod_task(settings)
     stages = []
 
@@ -200,62 +200,6 @@ def test_a_verification_failure_keeps_the_refinement_note(monkeypatch):
     assert out.message.startswith('converged at the nodes, but ')
     assert out.message.endswith('(mode-fixed refinement not used: fake max_iterations)')
     assert out.refinement.status == 'max_iterations' and not out.refinement.used
-
-
-@pytest.mark.parametrize('retries, passes_at', [(2, 3), (1, None), (1, 'retry fails')])
-def test_a_plan_that_fails_the_verification_is_refined_again_with_tighter_stance_bounds(
-        monkeypatch, retries, passes_at):
-    """``refine_verify_retries``: a plan that converged at the nodes but fails the verification
-    is refined again from its iterate, each retry with ``refine_lift`` and ``refine_slip``
-    divided by ``refine_retry_factor`` once more, until one verifies (then the solve is
-    ``converged``) or the retries run out (``verification_failed``, the last retry's plan and
-    report). The verification's tolerances never change."""
-    from ciscvx_core import pipeline, scp
-    from ciscvx_core.outcome import Outcome
-    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, refine_after_stable=0,
-                              refine_verify_retries=retries, refine_retry_factor=3.0,
-                              restart_start_stall=0)
-    model, task = _monopod_task(settings)
-    bounds, checks = [], []
-
-    def fake_solve(problem, z0, ps, callback=None, should_stop=None):
-        status = Outcome.CONVERGED
-        if ps.fixed_delta:
-            bounds.append((problem.params['stance_lift'], problem.params['stance_eps']))
-            if passes_at == 'retry fails' and len(bounds) > 1:
-                status = Outcome.MAX_ITERATIONS
-        return scp.ScpResult(status=status, message=f'fake {status.value}', iterations=1,
-                             z=np.array(z0), history=[], delta=1e-3, J_px=0.0, J_ep=0.0,
-                             cost=0.0, solve_time_s=0.0, phase_ms={}, best_iteration=0)
-    real_verify = pipeline.verify
-
-    def fake_verify(problem, sol):
-        checks.append(problem.settings)
-        out = real_verify(problem, sol)
-        ok = len(checks) == passes_at
-        return dataclasses.replace(out, passed=ok, report='fine' if ok else f'miss {len(checks)}')
-    monkeypatch.setattr(pipeline.scp, 'solve', fake_solve)
-    monkeypatch.setattr(pipeline, 'verify', fake_verify)
-    out = pipeline.solve(task, settings, model=model)
-    lift, slip = settings.refine_lift, settings.refine_slip
-    expected = [(lift / 3.0 ** k, slip / 3.0 ** k) for k in range(retries + 1)]
-    np.testing.assert_allclose(bounds, expected, rtol=1e-12)
-    assert all(c == settings for c in checks)
-    if passes_at == 'retry fails':          # the failed retry's iteration counts, no new check
-        assert len(checks) == 1 and out.iterations == 3
-        assert out.status is Outcome.VERIFICATION_FAILED and out.verification.report == 'miss 1'
-        assert out.message.startswith('converged at the nodes, but miss 1 (a refinement with '
-                                      'refine_lift and refine_slip / 3 after the verification '
-                                      'failed did not converge (fake max_iterations))')
-        return
-    assert len(checks) == retries + 1 and out.refinement.used
-    if passes_at:
-        assert out.status is Outcome.CONVERGED and out.verification.passed
-        assert 'refine_slip / 9 after the verification failed (miss 2)' in out.message
-    else:
-        assert out.status is Outcome.VERIFICATION_FAILED and out.verification.report == 'miss 2'
-        assert out.message.startswith('converged at the nodes, but miss 2 (refined again')
-        assert 'refine_slip / 3 after the verification failed (miss 1)' in out.message
 
 
 def test_a_new_mode_fix_is_a_new_problem_on_the_same_compiled_kernel(refinement_problem):
@@ -423,7 +367,7 @@ def test_an_early_stop_refines_from_there_and_resumes_algorithm_1_when_that_fail
     from ciscvx_core import pipeline, scp
     from ciscvx_core.outcome import Outcome
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=6,
-                              refine_after_stable=1, refine_verify_retries=0)
+                              refine_after_stable=1)
     model, task = _monopod_task(settings)
     monkeypatch.setattr(pipeline, 'modes_stable', lambda problem, s, exclude=(): (
         lambda state: 'three' if state.iteration == 3 else ''))
