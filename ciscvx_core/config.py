@@ -319,6 +319,14 @@ _TABLE = (
          'every RK point of an interval held in contact'),
         ('refine_lift', float, 3e-3, (1e-9, 1.0), 'refinement: bound on sd / L-bar at every RK '
          'point of an interval held in contact'),
+        ('refine_pair_share', float, 0.6, (0.0, 1.0), 'refinement: on an interval held in '
+         'contact whose peak normal force phi_n (times m g) would let phi_n * refine_slip or '
+         'phi_n * refine_lift exceed this share of tol_complementarity, tighten both bounds '
+         'there so that it cannot (the pairs of eq. 8 as the verification measures them; 0: '
+         'the bounds as set everywhere)'),
+        ('refine_pair_passes', int, 2, (1, 10), 'refinement (with refine_pair_share > 0): '
+         "when a converged refinement's plan misses tol_complementarity, refine again from it "
+         'with the stance bounds read at its own loads, up to this many refinements in all'),
         ('refine_substeps', int, 0, (0, 1000), 'refinement: RK substeps per interval of the '
          "integration whose points carry the stance bounds (0: substeps; more holds them "
          "between the dynamics' substep points too)"),

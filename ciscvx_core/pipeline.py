@@ -158,12 +158,19 @@ def solve(task, settings=None, *, model=None, callback=None, should_stop=None,
             problem, z0, callback, should_stop)
         compile_s += refine_compile_s
         settings = _reported_settings(problem.settings, settings)
+    t0 = time.perf_counter()
+    verification = verify(problem, problem.layout.unpack(res.z))
+    verify_ms = 1e3 * (time.perf_counter() - t0)
+    if res.status is Outcome.CONVERGED and refinement is not None and refinement.used:
+        res, refinement, verification, c, ms = _pair_passes(
+            problem, res, refinement, verification, callback, should_stop)
+        compile_s += c
+        verify_ms += ms
     sol = problem.layout.unpack(res.z)
     t0 = time.perf_counter()
     plan = plan_from_solution(problem, sol)
-    verification = verify(problem, sol)
     phase_ms = dict(res.phase_ms)
-    phase_ms['verify'] = 1e3 * (time.perf_counter() - t0)
+    phase_ms['verify'] = verify_ms + 1e3 * (time.perf_counter() - t0)
     status, message = Outcome(res.status), res.message
     if status is Outcome.CONVERGED and not verification.passed:
         status = Outcome.VERIFICATION_FAILED
@@ -426,7 +433,8 @@ def _refine(problem, res, callback=None, should_stop=None, stop_when=None):
     the refined iterate when it converged, else Algorithm 1's iterate and the refinement's
     reason."""
     s = problem.settings
-    fix = mode_fix(problem, problem.layout.unpack(res.z), s.refine_min_load)
+    fix = mode_fix(problem, problem.layout.unpack(res.z), s.refine_min_load,
+                   s.refine_pair_share)
     rp = build_problem(problem.task, s, problem.model, modes=fix)
     t0 = time.perf_counter()
     rp.warmup(res.z)
@@ -451,6 +459,42 @@ def _refine(problem, res, callback=None, should_stop=None, stop_when=None):
     return combined, Refinement(status=r2.status, message=message,
                                 iterations=r2.iterations, modes=tuple(fix.describe()),
                                 used=used, abandoned=abandoned), compile_s
+
+
+def _pair_passes(problem, res, refinement, verification, callback=None, should_stop=None):
+    """After a refinement that converged to a plan whose pairs (8) miss tol_complementarity:
+    refine again from that plan, its stance bounds now read at its own loads
+    (``refine_pair_share``: the loads of Algorithm 1's iterate, which the first refinement
+    was bounded by, may grow while it holds the feet), up to ``refine_pair_passes``
+    refinements in all. The verification's tolerances are not touched. A pass replaces the
+    plan only when it converged; one that did not ends the passes, its iterations counted in
+    the result. Returns ``(ScpResult, Refinement, Verification, compile seconds, verify
+    ms)``, unchanged when no pass ran."""
+    s = problem.settings
+    compile_s, verify_ms = 0.0, 0.0
+    if s.refine_pair_share <= 0.0:
+        return res, refinement, verification, compile_s, verify_ms
+    for k in range(2, int(s.refine_pair_passes) + 1):
+        if verification.max_complementarity <= s.tol_complementarity or (
+                should_stop is not None and should_stop()):
+            break
+        combined, again, c = _refine(problem, res, callback, should_stop)
+        compile_s += c
+        note = (f'refinement {k} of at most {s.refine_pair_passes}, its stance bounds read at '
+                f"the loads of refinement {k - 1}'s plan (max_complementarity "
+                f'{verification.max_complementarity:.3g} > {s.tol_complementarity:g})')
+        if not again.used:
+            res = dataclasses.replace(combined, message=(
+                f'{combined.message}; {note} did not converge: the plan is refinement '
+                f"{k - 1}'s"))
+            break
+        t0 = time.perf_counter()
+        verification = verify(problem, problem.layout.unpack(combined.z))
+        verify_ms += 1e3 * (time.perf_counter() - t0)
+        res = dataclasses.replace(combined, message=f'{combined.message}; {note}')
+        refinement = dataclasses.replace(again, iterations=refinement.iterations
+                                         + again.iterations, message=f'{again.message}; {note}')
+    return res, refinement, verification, compile_s, verify_ms
 
 
 PRELOAD_CLEARANCE = 1e-3   # m: the preload task's lowest contact point above the terrain

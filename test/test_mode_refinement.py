@@ -99,6 +99,45 @@ def test_mode_fix_reads_flight_stick_and_slide(refinement_problem):
     assert mode_fix(p, sol, min_load=0.9).describe() == ["SFF"]
 
 
+def test_stance_hold_keeps_peak_load_times_bound_within_the_pair_share(refinement_problem):
+    """refine_pair_share: on a held interval whose FOH load peaks at φ (over m g), the stance
+    bounds become share·tol/φ where φ·ε would exceed share·tol; light and flight intervals
+    keep ε; share 0 leaves every bound as set."""
+    from ciscvx_core.transcription.modes import peak_loads
+    p = refinement_problem
+    s = p.settings
+    sol = p.layout.unpack(p.initial_guess())
+    na = p.model.n_act
+    F = p.scales.force
+    sol['U'][:, :, na + 1] = np.array([[4.0, 1.0], [0.5, 0.2], [-1.0, 6.0]]) * F
+    np.testing.assert_allclose(peak_loads(p, sol)[:, 0], [4.0, 0.5, 6.0])
+    contact = np.array([[True], [True], [False]])
+    y = np.zeros((p.N, N_CC))
+    avg = np.array([[1.0, 0.0, 1e-4, 0.0, 0.9], [1.0, 0.0, 1e-4, 0.0, 0.9],
+                    [1e-5, 0.02, 0.5, 0.1, 1e-5]])
+    y[1:] = np.cumsum(avg * (sol['S'] / p.scales.t_nominal)[:, None], axis=0)
+    sol['Xm'][:, p.aug.cc] = y
+    sol['Xp'][:, p.aug.cc] = y
+    fix = mode_fix(p, sol, pair_share=0.5)
+    assert fix.contact.tolist() == contact.tolist()
+    eps = max(s.refine_slip, s.refine_lift)
+    bound = eps / fix.hold[:, 0]
+    # interval 0: 4 m g -> 0.5 tol / 4; interval 1: 0.5 m g x eps is within 0.5 tol already
+    np.testing.assert_allclose(bound[:2], [0.5 * s.tol_complementarity / 4.0, eps])
+    assert fix.hold[2, 0] == 1.0 and fix.stance_mask[2, 0] == 0.0, 'flight: no stance rows'
+    assert 4.0 * bound[0] <= 0.5 * s.tol_complementarity * (1 + 1e-12)
+    np.testing.assert_allclose(fix.stance_mask[:, 0], [fix.hold[0, 0], 1.0, 0.0])
+    assert np.all(mode_fix(p, sol).hold == 1.0)
+    # the stance row m λ − ε ≤ 0 with m = hold holds λ to ε / hold
+    lam = np.array([[0.9 * bound[0]], [1.1 * bound[0]]])
+    rows = np.asarray(nodes.stance_rows(lam, np.zeros_like(lam), fix.stance_mask[0],
+                                        s.refine_slip, s.refine_lift)).reshape(3, 2)
+    assert (rows[0] <= 0).tolist() == [True, False]
+    with pytest.raises(ValueError, match='hold'):
+        ModeFix(branch=fix.branch, contact=fix.contact, slide=fix.slide,
+                hold=np.full(fix.contact.shape, 0.5))
+
+
 def test_refinement_rows_match_central_differences(refinement_problem):
     """The branch rows of Ψ and the stance rows: Jacobians against central differences."""
     p0 = refinement_problem
@@ -147,6 +186,61 @@ def test_refinement_runs_at_fixed_delta_with_its_own_tolerances(monkeypatch, ref
     assert ps.max_iterations == 7 and ps.eps_px == expected and ps.eps_ep == settings.eps_ep
     assert not ref.used and combined.best_iteration == res.best_iteration
     np.testing.assert_array_equal(combined.z, res.z)
+
+
+@pytest.mark.parametrize('passes, share, second_converges, calls', [
+    (2, 0.6, True, 1), (2, 0.6, False, 1), (1, 0.6, True, 0), (2, 0.0, True, 0)])
+def test_a_plan_missing_the_pairs_is_refined_again_from_itself(monkeypatch, passes, share,
+                                                               second_converges, calls):
+    """refine_pair_passes: a converged refinement whose plan misses tol_complementarity is
+    refined once more from that plan (its bounds then read at its loads); the plan is the
+    second refinement's only when that converged, and both refinements' iterations count.
+    One pass in all, or refine_pair_share 0, refines nothing more."""
+    from ciscvx_core import pipeline, scp
+    from ciscvx_core.outcome import Outcome
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=3,
+                              refine_pair_passes=passes, refine_pair_share=share)
+    model, task = _monopod_task(settings)
+    problem = build_problem(task, settings, model)
+    first = dataclasses.replace(scp.solve(problem, problem.initial_guess(), settings.scp()),
+                                status=Outcome.CONVERGED)
+    z2 = first.z + 1e-3 * problem.layout.scale
+    seen = []
+
+    def fake_refine(p, res, callback=None, should_stop=None, stop_when=None):
+        seen.append(res)
+        r2 = dataclasses.replace(res, iterations=5, z=z2)
+        combined = scp.chain(res, r2, second_converges, label='mode-fixed refinement')
+        return combined, pipeline.Refinement(
+            status=Outcome.CONVERGED if second_converges else Outcome.MAX_ITERATIONS,
+            message='second', iterations=5, modes=('S',), used=second_converges), 0.0
+    monkeypatch.setattr(pipeline, '_refine', fake_refine)
+    verified = pipeline.verify(problem, problem.layout.unpack(first.z))
+    missed = dataclasses.replace(verified, passed=False,
+                                 max_complementarity=2 * settings.tol_complementarity)
+    refinement = pipeline.Refinement(status=Outcome.CONVERGED, message='first',
+                                     iterations=first.iterations, modes=('S',), used=True)
+    res, ref, ver, _, _ = pipeline._pair_passes(problem, first, refinement, missed)
+    assert len(seen) == calls
+    if not calls:
+        assert res is first and ref is refinement and ver is missed
+        return
+    assert seen[0] is first, 'refined from the plan of the first refinement'
+    assert res.iterations == first.iterations + 5
+    if second_converges:
+        np.testing.assert_array_equal(res.z, z2)
+        assert ref.iterations == first.iterations + 5 and ref.used
+        assert ver.max_complementarity == pipeline.verify(
+            problem, problem.layout.unpack(z2)).max_complementarity
+    else:
+        np.testing.assert_array_equal(res.z, first.z)
+        assert ref is refinement and ver is missed and 'did not converge' in res.message
+    # a plan within tol_complementarity is not refined again
+    seen.clear()
+    pipeline._pair_passes(problem, first, refinement, verified if
+                          verified.max_complementarity <= settings.tol_complementarity
+                          else dataclasses.replace(verified, max_complementarity=0.0))
+    assert not seen
 
 
 def test_stance_rows_on_a_finer_integration_hold_between_the_substep_points(refinement_problem):
@@ -367,7 +461,7 @@ def test_an_early_stop_refines_from_there_and_resumes_algorithm_1_when_that_fail
     from ciscvx_core import pipeline, scp
     from ciscvx_core.outcome import Outcome
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=6,
-                              refine_after_stable=1)
+                              refine_after_stable=1, refine_pair_passes=1)
     model, task = _monopod_task(settings)
     monkeypatch.setattr(pipeline, 'modes_stable', lambda problem, s, exclude=(): (
         lambda state: 'three' if state.iteration == 3 else ''))

@@ -15,6 +15,15 @@ fixed on that side, so the conditions hold with δ = 0 up to the path tolerance 
   linearization would not hold λ there); otherwise ∫φⁿ ≤ ε (pairs i, ii);
 * pair (iii) on the smaller of ∫γ and ∫ρ: sticking (∫γ ≤ ε) or sliding on the cone (∫ρ ≤ ε).
 
+The verification measures each pair of (8) on an interval as (max a)·(max b) over it, so a
+stance interval that carries a peak load φⁿ_max (over m g) and sits on the bounds ε_λ, ε_sd
+gives φⁿ_max·ε: with ε = 3e-3 a peak of 3.4 m g already reaches tol_complementarity = 0.01.
+With ``refine_pair_share`` c > 0, :func:`mode_fix` tightens both bounds on such an interval to
+c·tol/φⁿ_max (the FOH load's peak is the larger of its two node values), through the stance
+row's multiplier ``hold`` ≥ 1 (``m λ ≤ ε`` is ``λ ≤ ε/m``): the products then stay below
+c·tol, with 1 − c left for the load's change during the refinement and for λ between the RK
+points that carry the rows.
+
 Branch codes are those of ``nodes.psi``: 0 keeps FB^δ, 1 fixes the first argument, 2 the
 second.
 
@@ -47,14 +56,17 @@ class ModeFix:
             ``nodes.psi_rows``), one of ``KEEP``, ``FIRST``, ``SECOND``.
         contact: ``(N−1, nc)`` bool, held in contact (the stance mask).
         slide: ``(N−1, nc)`` bool, in contact and sliding on the cone edge.
+        hold: ``(N−1, nc)`` float ≥ 1, the stance rows' multiplier: a held contact's bounds
+            are ε_λ/hold and ε_sd/hold (None: all ones, the bounds as set).
 
     Raises:
-        ValueError: shapes that disagree, or a code other than 0, 1, 2.
+        ValueError: shapes that disagree, a code other than 0, 1, 2, or a hold below 1.
     """
 
     branch: np.ndarray
     contact: np.ndarray
     slide: np.ndarray
+    hold: np.ndarray = None
 
     def __post_init__(self):
         branch = _frozen(self.branch, float)
@@ -62,6 +74,11 @@ class ModeFix:
         if contact.ndim != 2 or slide.shape != contact.shape:
             raise ValueError(f'contact {contact.shape} and slide {slide.shape} must be one '
                              f'(N−1, nc) shape')
+        hold = _frozen(np.ones(contact.shape) if self.hold is None else self.hold, float)
+        if hold.shape != contact.shape or not np.all(np.isfinite(hold)) or np.any(hold < 1.0):
+            raise ValueError(f'hold must be an (N−1, nc) = {contact.shape} array of finite '
+                             f'values >= 1, got shape {hold.shape}')
+        object.__setattr__(self, 'hold', hold)
         if branch.shape != (contact.shape[0], PSI_ROWS * contact.shape[1]):
             raise ValueError(f'branch has shape {branch.shape}, expected '
                              f'{(contact.shape[0], PSI_ROWS * contact.shape[1])}')
@@ -81,8 +98,9 @@ class ModeFix:
 
     @property
     def stance_mask(self):
-        """``(N−1, nc)`` float, 1 where a contact is held (``nodes.stance_rows``' mask)."""
-        return self.contact.astype(float)
+        """``(N−1, nc)`` float, ``hold`` where a contact is held, else 0
+        (``nodes.stance_rows``' mask)."""
+        return self.contact * self.hold
 
     def kernel_arrays(self):
         """The traced arguments of the linearization kernel: ``{'branch': (N−1, 3 nc),
@@ -105,9 +123,31 @@ def interval_averages(problem, sol):
     return d.reshape(problem.N - 1, -1, N_CC)
 
 
-def mode_fix(problem, sol, min_load=0.0):
+def peak_loads(problem, sol):
+    """``(N−1, nc)`` largest normal force over m g on each interval: the FOH control's larger
+    node value (``sol['U']`` is ``(N−1, 2, nu)``), 0 for a pulling one."""
+    na, nc = problem.model.n_act, problem.model.n_contacts
+    phin = np.asarray(sol['U'])[:, :, na + 1:na + 2 * nc:2]
+    return np.maximum(phin.max(axis=1), 0.0) / problem.scales.force
+
+
+def stance_hold(problem, sol, contact, pair_share):
+    """``(N−1, nc)`` multipliers ≥ 1 of the stance rows that keep φⁿ_max·ε below
+    ``pair_share`` · tol_complementarity on the held intervals (module docstring); all ones
+    when ``pair_share`` is 0."""
+    hold = np.ones(contact.shape)
+    if pair_share <= 0.0:
+        return hold
+    s = problem.settings
+    eps = max(float(s.refine_slip), float(s.refine_lift))
+    need = peak_loads(problem, sol) * eps / (float(pair_share) * float(s.tol_complementarity))
+    return np.where(contact, np.maximum(hold, need), hold)
+
+
+def mode_fix(problem, sol, min_load=0.0, pair_share=0.0):
     """The :class:`ModeFix` of ``sol`` (node blocks of a converged iterate); an interval whose
-    average φⁿ is below ``min_load`` (normalized) is read as flight."""
+    average φⁿ is below ``min_load`` (normalized) is read as flight; ``pair_share`` > 0
+    tightens the stance bounds of heavily loaded intervals (:func:`stance_hold`)."""
     d = interval_averages(problem, sol)
     contact = ((d[..., CC_PHI] > np.maximum(d[..., CC_LAMBDA], d[..., CC_SD]))
                & (d[..., CC_PHI] > min_load))
@@ -119,4 +159,5 @@ def mode_fix(problem, sol, min_load=0.0):
     branch[:, rows[PSI_RHO]] = np.where(                                # (γ, ρ)
         contact, np.where(slide, SECOND, FIRST),
         np.where(d[..., CC_GAMMA] <= d[..., CC_RHO], FIRST, SECOND))
-    return ModeFix(branch=branch, contact=contact, slide=slide)
+    return ModeFix(branch=branch, contact=contact, slide=slide,
+                   hold=stance_hold(problem, sol, contact, pair_share))
