@@ -297,6 +297,11 @@ _TABLE = (
          'predicted merit decrease below which the weight grows'),
         ('prox_ratio_high', float, 0.75, (0.0, 1e6), 'adaptive proximal weight: actual / '
          'predicted merit decrease above which the weight shrinks back toward w_px'),
+        ('penalty_stall', int, 0, (0, 1000000), 'exact-penalty update: when J_ep has stayed '
+         'above eps_ep for this many iterations (since the start or the last raise) and '
+         'fallen by less than half over them, the penalty weight of the next subproblems is '
+         'multiplied by penalty_growth, at most twice (0: w_ep fixed, the literal rule)'),
+        ('penalty_growth', float, 10.0, (1.0, 1e4), 'exact-penalty update: the factor'),
         ('homotopy_backoff', int, 0, (0, 1000000), 'stall back-off of Algorithm 1: when '
          'J_ep has stayed above eps_ep for this many iterations (since the start or the last '
          'back-off) and fallen by less than half over them, delta_{j+1} is raised by '
@@ -319,6 +324,10 @@ _TABLE = (
          'every RK point of an interval held in contact'),
         ('refine_lift', float, 3e-3, (1e-9, 1.0), 'refinement: bound on sd / L-bar at every RK '
          'point of an interval held in contact'),
+        ('refine_penalty_stall', int, 30, (0, 1000000), 'refinement: penalty_stall of its '
+         'run (0: w_ep fixed, the literal rule); with every pair fixed, rows that the '
+         'relaxation let go must hold, and at w_ep the l1 penalty of a stalling refinement '
+         'was not exact (J_ep settled near 1e-4 while the cost rose)'),
         ('refine_pair_share', float, 0.6, (0.0, 1.0), 'refinement: on an interval held in '
          'contact whose peak normal force phi_n (times m g) would let phi_n * refine_slip or '
          'phi_n * refine_lift exceed this share of tol_complementarity, tighten both bounds '

@@ -223,7 +223,7 @@ def _mode_key(fix):
     return (fix.contact.tobytes(), fix.slide.tobytes())
 
 
-def modes_stable(problem, settings, exclude=()):
+def modes_stable(problem, settings, exclude=(), at_delta_min=()):
     """The early stop of Algorithm 1 into the refinement (``scp.run``'s ``stop_when``), or
     None when ``refine_after_stable`` is 0 (the literal rule: the refinement waits for line
     2's criteria) or the refinement is off.
@@ -234,12 +234,16 @@ def modes_stable(problem, settings, exclude=()):
     ``refine_after_stable`` iterates, solved at δ_j ≤ ``refine_switch_ratio`` · δ_min with its
     linearized constraints held (J_ep ≤ ε_ep). ``exclude``: readings (:func:`_mode_key`) an
     earlier early refinement failed on; the hook does not stop on them again.
+    ``at_delta_min``: readings whose refinement, entered above δ_min, its cost guard gave up
+    (:func:`_cost_guard`: Algorithm 1's relaxed cost there was still far below what holding
+    the modes costs); the hook stops on them again only at δ_min, the δ the literal rule
+    refines from.
     """
     n = int(settings.refine_after_stable)
     if not settings.refine_modes or n <= 0:
         return None
     delta_max = settings.refine_switch_ratio * settings.delta_min
-    exclude = frozenset(exclude)
+    exclude, at_delta_min = frozenset(exclude), frozenset(at_delta_min)
     seen = {'key': None, 'count': 0}
 
     def hook(state):
@@ -247,8 +251,9 @@ def modes_stable(problem, settings, exclude=()):
         key = _mode_key(fix)
         seen.update(count=seen['count'] + 1 if key == seen['key'] else 1, key=key)
         rec = state.records[-1]
+        later = key in at_delta_min and rec.delta > settings.delta_min * (1 + 1e-12)
         if (seen['count'] < n or rec.delta > delta_max * (1 + 1e-12)
-                or not rec.J_ep <= settings.eps_ep or key in exclude):
+                or not rec.J_ep <= settings.eps_ep or key in exclude or later):
             return ''
         return (f'contact modes ({", ".join(fix.describe())}) unchanged for {seen["count"]} '
                 f'iterations, delta={rec.delta:.3g} <= {delta_max:g}')
@@ -386,12 +391,13 @@ def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None, res
         res = scp.result(state)
     if stall is not None and stall.fired:
         return _restart_from_static_start(problem, res, callback, should_stop)
-    refinement, compile_s, stops, failed = None, 0.0, [], []
+    refinement, compile_s, stops, failed, given_up = None, 0.0, [], [], []
     while res.early_stop:
-        failed.append(_mode_key(mode_fix(problem, problem.layout.unpack(res.z),
-                                         s.refine_min_load)))
+        key = _mode_key(mode_fix(problem, problem.layout.unpack(res.z), s.refine_min_load))
+        above_min = res.history[-1].delta > s.delta_min * (1 + 1e-12)
         combined, refinement, c = _refine(problem, res, callback, should_stop,
                                           stop_when=_cost_guard(s, res.cost))
+        (given_up if refinement.abandoned and above_min else failed).append(key)
         compile_s += c
         stops.append(dict(iteration=res.iterations, reason=res.early_stop,
                           refinement=refinement.message if refinement.abandoned
@@ -402,8 +408,8 @@ def _algorithm1_and_refinement(problem, z0, callback=None, should_stop=None, res
                     compile_s, problem)
         # the modes were not final: Algorithm 1 goes on from where it stopped, and may stop
         # again on other modes while early entries are left (refine_early_attempts)
-        again = (modes_stable(problem, s, exclude=failed)
-                 if len(failed) < s.refine_early_attempts else None)
+        again = (modes_stable(problem, s, exclude=failed, at_delta_min=given_up)
+                 if len(failed) + len(given_up) < s.refine_early_attempts else None)
         ps = s.scp().replace(time_limit_s=_remaining(s, combined.solve_time_s))
         state = scp.run(problem, scp.resume(state, ps),
                         scp.renumbered(callback, combined.iterations - state.iteration),
@@ -428,10 +434,11 @@ def _refine(problem, res, callback=None, should_stop=None, stop_when=None):
     prox-linear SCP at the fixed δ Algorithm 1 ended at (after an early stop: min(δ_j, δ_min))
     until J_px and J_ep meet their tolerances; with ``refine_prox_growth`` > 1 its proximal
     weight follows the ratio test of ``scp.loop.prox_weight`` (J_px then read at the fixed
-    weight, ``scp.loop._converged_px``). Returns ``(ScpResult, Refinement, compile
-    seconds)``: the combined result (iterations, history, times and phases of both runs) with
-    the refined iterate when it converged, else Algorithm 1's iterate and the refinement's
-    reason."""
+    weight, ``scp.loop._converged_px``); with ``refine_penalty_stall`` > 0 its exact-penalty
+    weight grows where J_ep stalls (``ScpSettings.penalty_stall``). Returns ``(ScpResult,
+    Refinement, compile seconds)``: the combined result (iterations, history, times and
+    phases of both runs) with the refined iterate when it converged, else Algorithm 1's
+    iterate and the refinement's reason."""
     s = problem.settings
     fix = mode_fix(problem, problem.layout.unpack(res.z), s.refine_min_load,
                    s.refine_pair_share)
@@ -443,7 +450,8 @@ def _refine(problem, res, callback=None, should_stop=None, stop_when=None):
     ps = s.scp().replace(delta0=delta, fixed_delta=True,
                          time_limit_s=_remaining(s, res.solve_time_s),
                          max_iterations=int(s.refine_max_iterations),
-                         eps_px=float(s.refine_eps_px or s.eps_px))
+                         eps_px=float(s.refine_eps_px or s.eps_px),
+                         penalty_stall=int(s.refine_penalty_stall))
     if s.refine_prox_growth > 1.0:
         ps = ps.replace(prox_growth=float(s.refine_prox_growth),
                         prox_min_factor=float(s.refine_prox_min_factor),

@@ -132,6 +132,44 @@ def _close(a, b, tol):
     return abs(a - b) <= tol * max(1.0, abs(b))
 
 
+@pytest.mark.parametrize('failure, retried', [
+    ('NUMERICAL_ERROR', True), ('INSUFFICIENT_PROGRESS', True), ('PRIMAL_INFEASIBLE', False),
+    ('MAX_ITERATIONS', False)])
+def test_a_numerical_failure_on_the_update_path_is_solved_again_by_a_fresh_solver(
+        monkeypatch, failure, retried):
+    """A solve through Clarabel's update path that fails numerically is solved once more by a
+    fresh solver (equilibrated on the current data), and that answer, the oracle's, is the
+    result; a verdict on the data (infeasible) or a limit is not retried."""
+    from ciscvx_core.canonical.clarabel_backend import BackendSolution, ClarabelBackend
+    inst = Instance(0)
+    rng = np.random.default_rng(100)
+    zbar, data, obj = inst.random_data(rng)
+    inst.sub.update(zbar, data, obj, W_PX, W_EP)
+    assert inst.sub.solve().ok
+    zbar, data, obj = inst.random_data(rng)
+    inst.sub.update(zbar, data, obj, W_PX, W_EP)
+    real, calls = ClarabelBackend.solve, []
+
+    def flaky(self, *args):
+        calls.append(self._solver is not None)
+        if len(calls) == 1:          # the update-path solve fails, and drops the solver
+            self._solver = None
+            return BackendSolution(getattr(SubproblemStatus, failure),
+                                   np.full(inst.sub.n + inst.sub.n_slack, np.nan), np.nan, 3, 1.0,
+                                   True)
+        return real(self, *args)
+    monkeypatch.setattr(ClarabelBackend, 'solve', flaky)
+    res = inst.sub.solve()
+    assert calls == ([True, False] if retried else [True])
+    if retried:
+        ref = inst.oracle(zbar, data, obj)
+        assert res.ok and not res.used_update
+        assert np.linalg.norm(res.z - ref['z']) <= 2e-6 * max(1.0, np.linalg.norm(ref['z']))
+        assert res.timings['solve_ms'] > 1.0
+    else:
+        assert not res.ok and res.status == getattr(SubproblemStatus, failure)
+
+
 @pytest.mark.parametrize('seed', [0, 1, 2])
 def test_matches_cvxpy_oracle(seed):
     inst = Instance(seed)

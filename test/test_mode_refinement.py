@@ -163,7 +163,8 @@ def test_refinement_rows_match_central_differences(refinement_problem):
 def test_refinement_runs_at_fixed_delta_with_its_own_tolerances(monkeypatch, refine_eps_px,
                                                                 expected):
     """The refinement's SCP: Algorithm 1's δ held fixed, its own iteration limit and J_px
-    tolerance (0: ε_px), Algorithm 1's J_ep tolerance; not converged -> Algorithm 1's plan."""
+    tolerance (0: ε_px), Algorithm 1's J_ep tolerance and penalty weight, raised where J_ep
+    stalls (refine_penalty_stall); not converged -> Algorithm 1's plan."""
     from ciscvx_core import pipeline, scp
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=2,
                               refine_eps_px=refine_eps_px, refine_max_iterations=7)
@@ -184,6 +185,7 @@ def test_refinement_runs_at_fixed_delta_with_its_own_tolerances(monkeypatch, ref
     np.testing.assert_array_equal(seen['problem'].modes.contact, fix.contact)
     assert not problem.stance and not problem.modes.contact.any(), 'Algorithm 1 unchanged'
     assert ps.max_iterations == 7 and ps.eps_px == expected and ps.eps_ep == settings.eps_ep
+    assert ps.penalty_stall == settings.refine_penalty_stall > 0 and ps.w_ep == settings.w_ep
     assert not ref.used and combined.best_iteration == res.best_iteration
     np.testing.assert_array_equal(combined.z, res.z)
 
@@ -443,6 +445,10 @@ def test_modes_stable_fires_once_the_modes_stood_for_n_iterates_at_a_small_delta
     assert [ask(0.001) for _ in range(6)] == [''] * 6
     assert [ask(0.001, at=other) for _ in range(2)] == ['', '']
     assert ask(0.001, at=other).startswith('contact modes (S')
+    # a reading whose early refinement its cost guard gave up is stopped on again at δ_min only
+    hook = modes_stable(p, base.replace(refine_after_stable=3), at_delta_min=[failed])
+    assert [ask(0.005) for _ in range(5)] == [''] * 5
+    assert 'delta=0.001 <= 0.01' in ask(0.001)
     # refine_switch_ratio 1: only at δ_min
     hook = modes_stable(p, base.replace(refine_after_stable=1, refine_switch_ratio=1.0))
     assert hook(SimpleNamespace(records=(_record(2e-3),), z=z)) == ''
@@ -463,7 +469,7 @@ def test_an_early_stop_refines_from_there_and_resumes_algorithm_1_when_that_fail
     settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=6,
                               refine_after_stable=1, refine_pair_passes=1)
     model, task = _monopod_task(settings)
-    monkeypatch.setattr(pipeline, 'modes_stable', lambda problem, s, exclude=(): (
+    monkeypatch.setattr(pipeline, 'modes_stable', lambda problem, s, exclude=(), **kw: (
         lambda state: 'three' if state.iteration == 3 else ''))
     real_solve, runs = scp.solve, []
 
@@ -514,8 +520,9 @@ def test_after_a_failed_early_refinement_algorithm_1_may_stop_again_on_other_mod
     model, task = _monopod_task(settings)
     excluded = []
 
-    def fake_modes_stable(problem, s, exclude=()):
+    def fake_modes_stable(problem, s, exclude=(), at_delta_min=()):
         excluded.append(list(exclude))
+        assert not at_delta_min, 'a refinement that failed is not one its cost guard gave up'
         return lambda state: 'stood' if state.iteration in (3, 5) else ''
     monkeypatch.setattr(pipeline, 'modes_stable', fake_modes_stable)
     real_solve, runs = scp.solve, []
@@ -538,6 +545,35 @@ def test_after_a_failed_early_refinement_algorithm_1_may_stop_again_on_other_mod
     rules = [r.rule for r in out.history]
     assert [k for k, r in enumerate(rules) if r == 'fixed'] == [3, 6][:attempts]
     assert out.profile.iterations_by_phase['refine'] == attempts
+
+
+def test_an_early_refinement_its_cost_guard_gave_up_may_come_back_at_delta_min(monkeypatch):
+    """A refinement entered above δ_min that its cost guard gave up does not exclude its
+    modes: Algorithm 1's next early stop may stop on them again, at δ_min only
+    (``at_delta_min``), and that entry counts against refine_early_attempts."""
+    from ciscvx_core import pipeline, scp
+    from ciscvx_core.outcome import Outcome
+    settings = SolverSettings(nodes=4, substeps=3, verify_substeps=12, max_iterations=6,
+                              refine_after_stable=1, refine_early_attempts=2)
+    model, task = _monopod_task(settings)
+    calls = []
+
+    def fake_modes_stable(problem, s, exclude=(), at_delta_min=()):
+        calls.append((list(exclude), list(at_delta_min)))
+        return lambda state: 'stood' if state.iteration in (3, 5) else ''
+    monkeypatch.setattr(pipeline, 'modes_stable', fake_modes_stable)
+    real_solve = scp.solve
+
+    def refine_solve(problem, z0, ps, callback=None, should_stop=None, stop_when=None):
+        out = real_solve(problem, z0, ps.replace(max_iterations=1), callback, should_stop)
+        return scp.ScpResult(**{**out.__dict__, 'status': Outcome.CONVERGED,
+                                'message': 'too dear', 'early_stop': 'too dear'})
+    monkeypatch.setattr(pipeline.scp, 'solve', refine_solve)
+    out = pipeline.solve(task, settings, model=model)
+    assert out.history[2].delta > settings.delta_min     # the first stop lies above δ_min
+    assert calls[0] == ([], [])
+    assert calls[1][0] == [] and len(calls[1][1]) == 1, 'given up: back at δ_min only'
+    assert len(calls) == 2 and [st['iteration'] for st in out.profile.early_stops] == [3, 6]
 
 
 def test_the_refinement_runs_the_ratio_test_of_its_own_settings(monkeypatch):

@@ -490,3 +490,27 @@ def test_backoff_raises_delta_after_a_stall_and_never_above_delta0():
     literal = scp.solve(FarToy(), np.array([0.5, 0.5]), s.replace(homotopy_backoff=0))
     assert not any(r.backoff for r in literal.history)
     assert [r.delta for r in literal.history[:5]] == [r.delta for r in res.history[:5]]
+
+
+def test_a_penalty_below_the_multiplier_stalls_and_penalty_stall_raises_it_until_exact():
+    """At (1, 0) the FB row's multiplier is 1 (cost gradient (0, -1), row gradient (0, 1)
+    as δ -> 0). With w_ep = 0.05 the l1 penalty is not exact: each subproblem keeps a
+    violation, J_ep settles above eps_ep and the fixed-δ run ends at its limit. With
+    ``penalty_stall`` the weight grows by ``penalty_growth`` each time J_ep has not halved
+    over the window, at most twice (0.05 -> 0.5 -> 5), and from the weight above the
+    multiplier on the run converges to the complementary point."""
+    base = SETTINGS.replace(w_ep=0.05, delta0=1e-6, fixed_delta=True, max_iterations=200)
+    literal, _ = _run(Toy(), base, np.array([0.5, 0.5]))
+    assert literal.status == Outcome.MAX_ITERATIONS
+    assert min(r.J_ep for r in literal.records[-20:]) > 10 * base.eps_ep
+    assert {r.w_ep for r in literal.records} == {0.05}
+    state, z = _run(Toy(), base.replace(penalty_stall=5, penalty_growth=10.0),
+                    np.array([0.5, 0.5]))
+    assert state.status == Outcome.CONVERGED, state.message
+    np.testing.assert_allclose(z[-1], [1.0, 0.0], atol=1e-3)
+    weights = [r.w_ep for r in state.records]
+    assert weights[0] == 0.05 and weights[-1] == pytest.approx(5.0)
+    assert sorted(set(weights)) == pytest.approx([0.05, 0.5, 5.0])
+    assert weights == sorted(weights) and state.penalty_raises == 2
+    first = weights.index(pytest.approx(0.5))
+    assert first >= 5, 'not before a full window of stalled J_ep'

@@ -83,6 +83,13 @@ class SubproblemResult:
     x: np.ndarray = field(default=None, repr=False)
 
 
+#: Clarabel outcomes of a solve through ``update`` that a fresh solver is tried on once: the
+#: numerical ones, not the verdicts on the data (infeasible, unbounded) or the limits.
+_FRESH_RETRY = frozenset({SubproblemStatus.NUMERICAL_ERROR,
+                          SubproblemStatus.INSUFFICIENT_PROGRESS,
+                          SubproblemStatus.SOLVER_ERROR})
+
+
 class ConvexSubproblem:
     """Canonicalized subproblem with a fixed sparsity pattern, refreshed every iteration.
 
@@ -291,7 +298,14 @@ class ConvexSubproblem:
         if not self._updated:
             raise RuntimeError('ConvexSubproblem.solve() before the first update()')
         sol = self._backend.solve(self._P, self._q, self._A, self._b, self.cones)
-        timings = {'canonicalize_ms': self._canon_ms, 'solve_ms': sol.solve_ms}
+        solve_ms = sol.solve_ms
+        if sol.used_update and sol.status in _FRESH_RETRY:
+            # The update path keeps the equilibration of the first data set; data that have
+            # drifted far from it can fail numerically where a fresh solver (equilibrated on
+            # these data) does not. The failed solve dropped the held solver: solve again.
+            sol = self._backend.solve(self._P, self._q, self._A, self._b, self.cones)
+            solve_ms += sol.solve_ms
+        timings = {'canonicalize_ms': self._canon_ms, 'solve_ms': solve_ms}
         status = sol.status
         x = sol.x
         detail = sol.detail

@@ -79,6 +79,10 @@ class ScpState:
         pending: what the ratio test of the next iteration needs of the last step, ``(merit
             at z_{j-1}, cost at z_j, J_ep_j, delta_{j-1})``, or None.
         last_backoff: the iteration of the last stall back-off of delta (0: none yet).
+        w_ep: the exact-penalty weight of the next subproblem (None: ``settings.w_ep``); it
+            moves only with ``penalty_stall`` > 0 (:data:`PENALTY_MAX_RAISES` times at most).
+        last_penalty, penalty_raises: the iteration of the last raise of w_ep (0: none yet)
+            and how many there were.
     """
 
     settings: ScpSettings
@@ -98,6 +102,9 @@ class ScpState:
     w_px: float = None
     pending: tuple = None
     last_backoff: int = 0
+    w_ep: float = None
+    last_penalty: int = 0
+    penalty_raises: int = 0
 
     @property
     def done(self) -> bool:
@@ -133,8 +140,31 @@ def _nonfinite_groups(lin: Linearization) -> list:
     return bad
 
 
+#: how many times ``penalty_stall`` may raise w_ep in one run (w_ep · penalty_growth² at most)
+PENALTY_MAX_RAISES = 2
+
+
+def penalty_weight(settings: ScpSettings, state: 'ScpState', J_ep) -> float:
+    """The exact-penalty weight after the iterate ``J_ep`` (the J_ep history, indexed by j)
+    ends: the current one, times ``penalty_growth`` when J_ep has stalled above eps_ep for
+    ``penalty_stall`` iterations (:func:`~ciscvx_core.scp.homotopy.stalled`, since the last
+    raise) and fewer than :data:`PENALTY_MAX_RAISES` raises were made.
+
+    The ℓ1 penalty is exact only while w_ep exceeds the multipliers of the rows; below them
+    the subproblems trade violation for cost, and J_ep settles above eps_ep at a point that
+    is stationary for the penalized problem, not feasible (seen in the mode-fixed refinement,
+    where J_ep crawled towards ~1e-4 while the cost rose)."""
+    s = settings
+    w_ep = s.w_ep if state.w_ep is None else float(state.w_ep)
+    if (s.penalty_stall > 0 and s.penalty_growth > 1.0
+            and state.penalty_raises < PENALTY_MAX_RAISES
+            and stalled(J_ep, s.eps_ep, s.penalty_stall, state.last_penalty)):
+        return w_ep * s.penalty_growth
+    return w_ep
+
+
 def prox_weight(settings: ScpSettings, w_px: float, pending, merit_j: float,
-                delta_j: float) -> float:
+                delta_j: float, w_ep: float = None) -> float:
     """The proximal weight of the subproblem at z_j: a trust-region ratio test on the step
     z_{j-1} -> z_j (``prox_growth`` > 1; 1 keeps ``w_px`` fixed, the literal method).
 
@@ -154,15 +184,17 @@ def prox_weight(settings: ScpSettings, w_px: float, pending, merit_j: float,
         w_px: the weight the step z_{j-1} -> z_j was taken with.
         pending: ``(m(z_{j-1}), cost(z_j), J_ep_j, delta_{j-1})`` or None (no step yet).
         merit_j: m(z_j) at delta_j; delta_j: the delta of the subproblem at z_j.
+        w_ep: the penalty weight of the merit (None: ``settings.w_ep``).
     """
     s = settings
+    w_ep = s.w_ep if w_ep is None else w_ep
     base = float(s.w_px)
     if s.prox_growth <= 1.0 or pending is None:
         return base if w_px is None else float(w_px)
     m_prev, cost_j, J_ep_j, delta_prev = pending
     if delta_prev != delta_j:
         return float(w_px)
-    predicted = m_prev - (cost_j + s.w_ep * J_ep_j)
+    predicted = m_prev - (cost_j + w_ep * J_ep_j)
     actual = m_prev - merit_j
     if predicted > 1e-9 * (1.0 + abs(m_prev)):
         rho = actual / predicted
@@ -255,9 +287,10 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
     diag = _violation(sub, lin)
     obj = lin.objective
     z_j = np.asarray(state.z)
-    merit_j = float(0.5 * z_j @ (obj.diag * z_j) + obj.linear @ z_j) + s.w_ep * diag['violation']
-    w_px = prox_weight(s, state.w_px, state.pending, merit_j, delta_j)
-    sub.update(state.z, lin.data, lin.objective, w_px, s.w_ep)
+    w_ep = s.w_ep if state.w_ep is None else state.w_ep
+    merit_j = float(0.5 * z_j @ (obj.diag * z_j) + obj.linear @ z_j) + w_ep * diag['violation']
+    w_px = prox_weight(s, state.w_px, state.pending, merit_j, delta_j, w_ep)
+    sub.update(state.z, lin.data, lin.objective, w_px, w_ep)
     res = sub.solve()
     t_end = time.perf_counter()
     ms = {'linearize': 1e3 * (t_lin - t0), 'canonicalize': res.timings['canonicalize_ms'],
@@ -299,17 +332,21 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
                           delta_next=up.delta, rule=up.rule, M=up.M, objective=res.objective,
                           sub_iterations=res.iterations, inaccurate=res.inaccurate,
                           linearize_timings=dict(lin.timings), w_px=w_px, backoff=backoff,
-                          **diag)
+                          w_ep=w_ep, **diag)
     z = res.z.copy()
     z.setflags(write=False)
     key = _best_key(res.J_ep, delta_j, j + 1, s.eps_ep)
     best = {}
     if state.best_key is None or key < state.best_key:
         best = dict(best_z=z, best_iteration=j + 1, best_key=key)
+    w_next = penalty_weight(s, state, homotopy.J_ep)
+    raised = w_next != w_ep          # the next merit differs: no ratio test across the raise
     new = dataclasses.replace(state, z=z, homotopy=homotopy, records=state.records + (rec,),
-                              phase_ms=phase, w_px=w_px,
-                              pending=(merit_j, res.cost, res.J_ep, delta_j),
-                              last_backoff=j + 1 if backoff else state.last_backoff, **best)
+                              phase_ms=phase, w_px=w_px, w_ep=w_next,
+                              pending=None if raised else (merit_j, res.cost, res.J_ep, delta_j),
+                              last_backoff=j + 1 if backoff else state.last_backoff,
+                              last_penalty=j + 1 if raised else state.last_penalty,
+                              penalty_raises=state.penalty_raises + int(raised), **best)
     if done:
         scaled = ('' if w_px == s.w_px else
                   f' (x (w_px {w_px:.3g} / {s.w_px:g})^2 = {res.J_px * (w_px / s.w_px) ** 2:.3g})')

@@ -32,6 +32,8 @@ class IterationRecord:
             ratio test of ``prox_growth`` moved it; NaN when not recorded).
         backoff: the stall back-off (``homotopy_backoff``) raised delta_next above Algorithm
             1's ``rule``.
+        w_ep: the exact-penalty weight of this subproblem (``ScpSettings.w_ep`` unless
+            ``penalty_stall`` raised it; NaN when not recorded).
     """
 
     iteration: int
@@ -53,6 +55,7 @@ class IterationRecord:
     worst_row: str = ''
     w_px: float = float('nan')
     backoff: bool = False
+    w_ep: float = float('nan')
 
 
 @dataclass(frozen=True)
