@@ -363,6 +363,11 @@ _TABLE = (
          '(refine_after_stable): how many times; after a failed one Algorithm 1 goes on and, '
          'while attempts are left, enters again once other contact modes than those that '
          'failed have stood as long (1: once, then only after Algorithm 1 converges)'),
+        ('refine_tail_ep', float, 100.0, (1.0, 1e6), 'refinement entered early '
+         '(refine_after_stable): at delta_min the stop accepts J_ep up to this times eps_ep '
+         '(above delta_min: eps_ep); in the delta_min tail J_ep may settle above eps_ep '
+         "with the modes long settled, and the refinement's own test then judges the plan "
+         '(1: eps_ep everywhere)'),
         ('refine_early_cost_rise', float, 1.0, (0.0, 1e6), 'refinement entered early '
          '(refine_after_stable): give it up, and let Algorithm 1 go on, at the first iterate '
          "whose cost exceeds Algorithm 1's at the stop by this fraction of it (0: never)"),

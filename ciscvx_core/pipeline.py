@@ -232,7 +232,9 @@ def modes_stable(problem, settings, exclude=(), at_delta_min=()):
     interval flight, stick or slide, as the refinement would hold them) and stops Algorithm 1 at
     the first iterate z_{j+1} whose modes have been the same for the last
     ``refine_after_stable`` iterates, solved at δ_j ≤ ``refine_switch_ratio`` · δ_min with its
-    linearized constraints held (J_ep ≤ ε_ep). ``exclude``: readings (:func:`_mode_key`) an
+    linearized constraints held (J_ep ≤ ε_ep; at δ_min ≤ ``refine_tail_ep`` · ε_ep, since
+    in the δ_min tail J_ep may settle above ε_ep with the modes long settled, and the
+    refinement's own test judges the plan). ``exclude``: readings (:func:`_mode_key`) an
     earlier early refinement failed on; the hook does not stop on them again.
     ``at_delta_min``: readings whose refinement, entered above δ_min, its cost guard gave up
     (:func:`_cost_guard`: Algorithm 1's relaxed cost there was still far below what holding
@@ -251,9 +253,11 @@ def modes_stable(problem, settings, exclude=(), at_delta_min=()):
         key = _mode_key(fix)
         seen.update(count=seen['count'] + 1 if key == seen['key'] else 1, key=key)
         rec = state.records[-1]
-        later = key in at_delta_min and rec.delta > settings.delta_min * (1 + 1e-12)
+        tail = rec.delta <= settings.delta_min * (1 + 1e-12)
+        eps_ep = settings.eps_ep * (settings.refine_tail_ep if tail else 1.0)
         if (seen['count'] < n or rec.delta > delta_max * (1 + 1e-12)
-                or not rec.J_ep <= settings.eps_ep or key in exclude or later):
+                or not rec.J_ep <= eps_ep or key in exclude
+                or (key in at_delta_min and not tail)):
             return ''
         return (f'contact modes ({", ".join(fix.describe())}) unchanged for {seen["count"]} '
                 f'iterations, delta={rec.delta:.3g} <= {delta_max:g}')

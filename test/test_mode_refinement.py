@@ -435,7 +435,11 @@ def test_modes_stable_fires_once_the_modes_stood_for_n_iterates_at_a_small_delta
     assert [ask(0.02), ask(0.001)] == ['', '']                  # 2 of 3
     assert ask(0.02) == ''                                      # 3, but δ above 0.01
     assert ask(0.005, J_ep=1.0) == ''                           # 4, linearized rows violated
-    assert 'unchanged for 5 iterations, delta=0.005 <= 0.01' in ask(0.005)
+    assert ask(0.005, J_ep=50 * base.eps_ep) == ''              # 5, above ε_ep off δ_min
+    assert 'unchanged for 6 iterations, delta=0.005 <= 0.01' in ask(0.005)
+    # at δ_min J_ep up to refine_tail_ep · ε_ep is accepted, not beyond
+    assert ask(0.001, J_ep=1.01 * base.refine_tail_ep * base.eps_ep) == ''
+    assert 'unchanged for 8 iterations, delta=0.001' in ask(0.001, J_ep=50 * base.eps_ep)
     assert [ask(0.001, at=other), ask(0.001, at=other)] == ['', '']   # a new count
     assert ask(0.001, at=other).startswith('contact modes (S')
     # a reading an earlier early refinement failed on is not stopped on again

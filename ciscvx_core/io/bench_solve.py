@@ -35,7 +35,8 @@ import tempfile
 #: The overrides that turn today's defaults back into the literal method (the defaults on
 #: ``main`` before issue 17's rules): one entry per speed rule that is on by default.
 LITERAL = {'refine_after_stable': 0, 'homotopy_settle_px': 0.0, 'refine_prox_growth': 1.0,
-           'restart_start_stall': 0, 'refine_pair_share': 0.0, 'refine_penalty_stall': 0}
+           'restart_start_stall': 0, 'refine_pair_share': 0.0, 'refine_penalty_stall': 0,
+           'refine_tail_ep': 1.0}
 
 #: the warm run's goal: x moved by this fraction of itself
 WARM_GOAL_SHIFT = 0.05
