@@ -127,8 +127,9 @@ def peak_loads(problem, sol):
     """``(N−1, nc)`` largest normal force over m g on each interval: the FOH control's larger
     node value (``sol['U']`` is ``(N−1, 2, nu)``), 0 for a pulling one."""
     na, nc = problem.model.n_act, problem.model.n_contacts
-    phin = np.asarray(sol['U'])[:, :, na + 1:na + 2 * nc:2]
-    return np.maximum(phin.max(axis=1), 0.0) / problem.scales.force
+    U = np.asarray(sol['U'])
+    phi = U[:, :, na:na + 2 * nc].reshape(U.shape[0], 2, nc, 2)    # [φᵗ, φⁿ] per contact
+    return np.maximum(phi[..., 1].max(axis=1), 0.0) / problem.scales.force
 
 
 def stance_hold(problem, sol, contact, pair_share):
