@@ -12,6 +12,8 @@ import ciscvx_core  # noqa: F401  (float64, XLA flags)
 from ciscvx_core.canonical import ConvexSubproblem, Term
 from ciscvx_core.config import SolverSettings
 from ciscvx_core.pipeline import build_problem, robot_model
+from ciscvx_core.transcription.modes import ModeFix
+from ciscvx_core.transcription.nodes import PSI_ROWS
 from ciscvx_core.transcription.sparsity import group_patterns, with_patterns
 from ciscvx_core.transcription.task import make_task
 
@@ -145,3 +147,51 @@ def test_with_patterns_keeps_everything_else():
             assert getattr(g, 'data', None) is getattr(old, 'data', None)
         else:
             assert g is old
+
+
+def _refinement_problem():
+    """The biped's refinement problem on the sinusoid, with contact 0 held on the first and
+    last intervals and contact 1 on the middle one (the others in flight)."""
+    p = _problem('biped', 'sinusoid', {})
+    K, nc = p.N - 1, p.model.n_contacts
+    contact = np.zeros((K, nc), bool)
+    contact[[0, K - 1], 0] = True
+    contact[K // 2, 1 % nc] = True
+    hold = np.where(contact, 2.0, 1.0)
+    fix = ModeFix(branch=np.zeros((K, PSI_ROWS * nc)), contact=contact,
+                  slide=np.zeros_like(contact), hold=hold)
+    return build_problem(p.task, p.settings, p.model, modes=fix)
+
+
+def test_stance_pattern_keeps_the_held_contacts_rows_only():
+    """The refinement's stance rows (nodes.stance_rows) of a contact it does not hold are the
+    constant -eps: their Jacobians are exactly zero, and the pattern drops them; every row of a
+    held contact has a nonzero entry; the patterned subproblem solves to the dense one's
+    optimum."""
+    rp = _refinement_problem()
+    g = {g.name: g for g in rp.groups}['stance']
+    rng = np.random.default_rng(3)
+    held_rows = np.zeros((g.K, g.r), bool)
+    for _ in range(2):
+        z = rp.initial_guess() + 0.1 * rp.layout.scale * rng.standard_normal(rp.layout.n)
+        lin = rp.linearize(z, 1e-3)
+        seen = np.zeros((g.K, g.r), bool)
+        for t, term in enumerate(g.terms):
+            J = lin.data['stance'].jac[t]
+            assert term.pattern.shape == J.shape
+            out = (J != 0) & ~term.pattern
+            assert not out.any(), np.argwhere(out)[0].tolist()
+            seen |= (J != 0).any(axis=2)
+        held_rows |= seen
+    kept = g.terms[0].pattern.any(axis=2)
+    assert np.array_equal(held_rows, kept)
+    assert kept.sum() == 3 * (rp.stance_substeps + 1) * int(rp.modes.contact.sum())
+    sub_d = ConvexSubproblem(rp.layout, _dense(rp.groups), rp.subproblem().settings)
+    sub_p = rp.subproblem()
+    assert sub_p.nnz < sub_d.nnz
+    s = rp.settings
+    for sub in (sub_d, sub_p):
+        sub.update(z, lin.data, lin.objective, s.w_px, s.w_ep)
+    rd, rq = sub_d.solve(), sub_p.solve()
+    assert rd.ok and rq.ok, (rd.message, rq.message)
+    assert abs(rq.objective - rd.objective) <= 1e-6 * max(1.0, abs(rd.objective))

@@ -1,6 +1,7 @@
 """Structural sparsity patterns of the constraint groups of ``problem.py`` (``Term.pattern``).
 
-Each function returns ``{term index: boolean pattern (r, w)}`` for one group, derived from the
+Each function returns ``{term index: boolean pattern (r, w)}`` for one group (``stance``:
+``(K, r, w)``, per interval), derived from the
 math of that group (every entry outside the pattern is zero for every iterate, every terrain of
 the given kind and every goal of the task). ``test/test_sparsity_patterns.py`` checks them
 against the JAX Jacobians of real problems. Conventions (``dynamics/kinematics.py``): link ``l``
@@ -356,11 +357,30 @@ def swing_pattern(model, terrain_kind='sinusoid'):
     return {0: t0, 1: t1}
 
 
+def stance_pattern(contact, points, widths):
+    """``stance`` group (``nodes.stance_rows``, rows ``(b P + p) nc + i`` for block b of
+    ``m λ − ε``, ``−m λ − ε``, ``m sd − ε``, RK point p of P and contact i): per interval k, the
+    rows of a contact the refinement holds there (``contact[k, i]``) see every column of the
+    interval's three terms (x at Xp[k], its FOH controls, its dilation: the RK points couple
+    them all); a contact it does not hold has mask 0, so its rows are the constant ``−ε`` and
+    keep no entry. Returns ``{term: (K, r, w_term)}`` patterns, per instance.
+
+    Args:
+        contact: ``(N−1, nc)`` bool (``ModeFix.contact``); points: P, the RK points per
+            interval; widths: the column counts of the three terms.
+    """
+    contact = np.asarray(contact, bool)
+    K, nc = contact.shape
+    rows = np.broadcast_to(contact[:, None, :], (K, 3 * int(points), nc)).reshape(K, -1)
+    return {t: np.repeat(rows[:, :, None], int(w), axis=2) for t, w in enumerate(widths)}
+
+
 def group_patterns(problem):
     """``{group name: {term index: pattern}}`` for the term groups of a ``CitoProblem``.
 
     Groups not listed (``horizon``) stay dense. The patterns use the problem's terrain kind,
-    goal masks and ``complementarity_average``; a term count other than expected (the
+    goal masks and ``complementarity_average``, and the ``stance`` group's (the refinement's)
+    its fixed modes, per interval (:func:`stance_pattern`); a term count other than expected (the
     transcription changed) raises a ``ValueError`` instead of returning a wrong pattern.
     """
     model, aug = problem.model, problem.aug
@@ -386,6 +406,9 @@ def group_patterns(problem):
         'start_impulse': identity_pattern(3 * nc, 1),
         'goal': goal_pattern(model, problem.params.get('mask_q'), problem.params.get('mask_v')),
     }
+    if 'stance' in groups:
+        out['stance'] = stance_pattern(problem.modes.contact, problem.stance_substeps + 1,
+                                       [t.cols.shape[1] for t in groups['stance'].terms])
     for name, pats in out.items():
         g = groups.get(name)
         if g is None:
@@ -395,7 +418,7 @@ def group_patterns(problem):
                              f'describe {len(pats)}')
         for t, pat in pats.items():
             w = g.terms[t].cols.shape[1]
-            if pat.shape != (g.r, w):
+            if pat.shape[-2:] != (g.r, w) or pat.shape[:-2] not in ((), (g.K,)):
                 raise ValueError(f'sparsity: group {name!r} term {t}: pattern {pat.shape}, '
                                  f'block (r, w) = ({g.r}, {w})')
     return {name: pats for name, pats in out.items() if name in groups}
