@@ -302,6 +302,11 @@ _TABLE = (
          'fallen by less than half over them, the penalty weight of the next subproblems is '
          'multiplied by penalty_growth, at most twice (0: w_ep fixed, the literal rule)'),
         ('penalty_growth', float, 10.0, (1.0, 1e4), 'exact-penalty update: the factor'),
+        ('nonfinite_retries', int, 3, (0, 1000), 'a step to an iterate whose linearization '
+         'has non-finite values (the model evaluated out of its range) is rejected: the '
+         'iterate goes back to the one before it and the subproblem there is solved again '
+         'with the proximal weight times 10 (a shorter step), up to this many times in a row; '
+         'then the run ends with numerical_error (0: it ends at the first, the literal rule)'),
         ('homotopy_backoff', int, 0, (0, 1000000), 'stall back-off of Algorithm 1: when '
          'J_ep has stayed above eps_ep for this many iterations (since the start or the last '
          'back-off) and fallen by less than half over them, delta_{j+1} is raised by '
@@ -310,7 +315,7 @@ _TABLE = (
          '(0: off, the literal rule)'),
         ('homotopy_backoff_factor', float, 10.0, (1.0, 1e6), 'stall back-off: the factor '
          'delta is raised by'),
-        ('homotopy_settle_px', float, 1e-2, (0.0, 1e6), 'J_px below this compares equal in '
+        ('homotopy_settle_px', float, 3e-2, (0.0, 1e6), 'J_px below this compares equal in '
          "Algorithm 1's bisect and hold tests, as below homotopy_floor_px: a step that small "
          'is the iterate following a smaller delta, not a stall (0: off, the literal rule)'),
     ),

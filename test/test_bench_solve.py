@@ -86,7 +86,7 @@ def test_the_literal_settings_turn_every_speed_rule_off():
     s = SolverSettings().replace(**bench_solve.LITERAL)
     assert s.refine_after_stable == 0 and s.homotopy_settle_px == 0.0
     assert s.homotopy_backoff == 0 and s.prox_growth == 1.0 and s.refine_prox_growth == 1.0
-    assert s.restart_start_stall == 0
+    assert s.restart_start_stall == 0 and s.nonfinite_retries == 0
 
 
 # ------------------------------------------------------------------------------------------------

@@ -23,7 +23,7 @@ SETTINGS = ScpSettings(w_px=1.0, w_ep=100.0)
 
 
 class Toy:
-    def __init__(self, extra_groups=(), nan_at=None, flag_nonfinite=False):
+    def __init__(self, extra_groups=(), nan_at=None, flag_nonfinite=False, nan_calls=()):
         self.layout = VariableLayout([Block('ab', (2,), scale=1.0, offset=0.0)])
         idx = self.layout.index('ab')
         groups = [LinearizedInequality('fb', 1, 1, (Term(idx[None, :]),)),
@@ -31,6 +31,7 @@ class Toy:
         self._sub = ConvexSubproblem(self.layout, groups)
         self.nan_at = nan_at
         self.flag_nonfinite = flag_nonfinite
+        self.nan_calls = set(nan_calls)
         self.calls = 0
 
     def subproblem(self):
@@ -43,7 +44,7 @@ class Toy:
         g = np.array([[a + b - s]])
         jac = np.array([[[1.0 - a / s, 1.0 - b / s]]])
         finite = True
-        if self.nan_at is not None and self.calls >= self.nan_at:
+        if (self.nan_at is not None and self.calls >= self.nan_at) or self.calls in self.nan_calls:
             if self.flag_nonfinite:
                 finite = False
             else:
@@ -166,11 +167,38 @@ def test_contradictory_hard_rows_end_subproblem_failed():
 
 
 @pytest.mark.parametrize('flag', [False, True])
-def test_nan_linearization_ends_numerical_error(flag):
-    res = scp.solve(Toy(nan_at=4, flag_nonfinite=flag), np.array([0.5, 0.5]), SETTINGS)
+@pytest.mark.parametrize('retries', [0, 3])
+def test_nan_linearization_ends_numerical_error(flag, retries):
+    """NaN from the 4th linearization on (at z_3, then at z_2 the rejection went back to):
+    with or without rejections, the run ends with numerical_error at a finite iterate."""
+    res = scp.solve(Toy(nan_at=4, flag_nonfinite=flag), np.array([0.5, 0.5]),
+                    SETTINGS.replace(nonfinite_retries=retries))
     assert res.status == Outcome.NUMERICAL_ERROR
     assert 'non-finite' in res.message and res.iterations == 3
+    assert ('after 1 rejected step' in res.message) == (retries > 0)
     assert np.all(np.isfinite(res.z))
+
+
+def test_a_step_to_a_nonfinite_linearization_is_rejected_and_retried_shorter():
+    """The 4th linearization (at z_3) is not finite, the one at z_2 again is: the step z_2 ->
+    z_3 is rejected, the subproblem at z_2 is solved again with 10x the proximal weight, and
+    the run converges to the point of a run without the NaN; with nonfinite_retries 0 (the
+    literal rule) it ends at the NaN."""
+    z0 = np.array([0.5, 0.5])
+    plain = scp.solve(Toy(), z0, SETTINGS)
+    toy = Toy(nan_calls={4})
+    res = scp.solve(toy, z0, SETTINGS)
+    assert res.converged and plain.converged
+    retried = [r for r in res.history if r.retry]
+    # records count subproblems: the rejected step was iteration 3, the retry from z_2 is 4
+    assert len(retried) == 1 and retried[0].iteration == 4 and retried[0].retry == 1
+    before = res.history[2]
+    assert retried[0].w_px == pytest.approx(10.0 * before.w_px)
+    assert res.history[retried[0].iteration].w_px == pytest.approx(SETTINGS.w_px)
+    assert len(res.history) == toy.calls - 1          # the rejected step's NaN call: no record
+    np.testing.assert_allclose(res.z, plain.z, atol=1e-4)
+    off = scp.solve(Toy(nan_calls={4}), z0, SETTINGS.replace(nonfinite_retries=0))
+    assert off.status == Outcome.NUMERICAL_ERROR and off.iterations == 3
 
 
 def test_max_iterations_and_time_limit():

@@ -36,7 +36,7 @@ import tempfile
 #: ``main`` before issue 17's rules): one entry per speed rule that is on by default.
 LITERAL = {'refine_after_stable': 0, 'homotopy_settle_px': 0.0, 'refine_prox_growth': 1.0,
            'restart_start_stall': 0, 'refine_pair_share': 0.0, 'refine_penalty_stall': 0,
-           'refine_tail_ep': 1.0}
+           'refine_tail_ep': 1.0, 'nonfinite_retries': 0}
 
 #: the warm run's goal: x moved by this fraction of itself
 WARM_GOAL_SHIFT = 0.05

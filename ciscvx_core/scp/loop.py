@@ -83,6 +83,9 @@ class ScpState:
             moves only with ``penalty_stall`` > 0 (:data:`PENALTY_MAX_RAISES` times at most).
         last_penalty, penalty_raises: the iteration of the last raise of w_ep (0: none yet)
             and how many there were.
+        prev_z: z_{j-1}, the iterate the last step was taken from (None before the first);
+            rejections: how many steps in a row were rejected for a non-finite linearization
+            at their end (``nonfinite_retries``, :func:`_reject`).
     """
 
     settings: ScpSettings
@@ -105,6 +108,8 @@ class ScpState:
     w_ep: float = None
     last_penalty: int = 0
     penalty_raises: int = 0
+    prev_z: np.ndarray = None
+    rejections: int = 0
 
     @property
     def done(self) -> bool:
@@ -138,6 +143,37 @@ def _nonfinite_groups(lin: Linearization) -> list:
     if not (np.all(np.isfinite(obj.diag)) and np.all(np.isfinite(obj.linear))):
         bad.append('<objective>')
     return bad
+
+
+#: the factor on the proximal weight of a step solved again after a rejection
+#: (``nonfinite_retries``)
+NONFINITE_GROWTH = 10.0
+
+
+def _reject(state: ScpState, reason: str, phase: dict):
+    """The state after the linearization at z_j failed (``reason``): with
+    ``nonfinite_retries`` left, the step z_{j-1} -> z_j is rejected, i.e. the iterate goes back
+    to z_{j-1} and the next subproblem, solved there again at delta_j, gets the proximal weight
+    of the rejected step times :data:`NONFINITE_GROWTH` (a step that much shorter; the ratio
+    test of that step is skipped); the best iterate falls back to z_{j-1} if it was z_j. Else
+    (no retries left, no step yet, or z_j is the iterate a rejection went back to) the run ends
+    with NUMERICAL_ERROR."""
+    s = state.settings
+    if (state.prev_z is None or state.z is state.prev_z
+            or state.rejections >= s.nonfinite_retries):
+        tried = (f' after {state.rejections} rejected step(s) with a larger proximal weight'
+                 if state.rejections else '')
+        return _finish(state, Outcome.NUMERICAL_ERROR, reason + tried, phase_ms=phase)
+    j = state.iteration
+    w_px = (s.w_px if state.w_px is None else float(state.w_px)) * NONFINITE_GROWTH
+    best = {}
+    if state.best_iteration == j:
+        prev = {r.iteration: r for r in state.records}.get(j - 1)
+        best = dict(best_z=state.prev_z, best_iteration=j - 1,
+                    best_key=(_best_key(prev.J_ep, prev.delta, j - 1, s.eps_ep) if prev
+                              else None))
+    return dataclasses.replace(state, z=state.prev_z, w_px=w_px, pending=None, phase_ms=phase,
+                               rejections=state.rejections + 1, **best)
 
 
 #: how many times ``penalty_stall`` may raise w_ep in one run (w_ep · penalty_growth² at most)
@@ -189,8 +225,12 @@ def prox_weight(settings: ScpSettings, w_px: float, pending, merit_j: float,
     s = settings
     w_ep = s.w_ep if w_ep is None else w_ep
     base = float(s.w_px)
-    if s.prox_growth <= 1.0 or pending is None:
-        return base if w_px is None else float(w_px)
+    if w_px is None:
+        return base
+    if s.prox_growth <= 1.0:             # fixed w_px; back from a rejection's larger weight
+        return float(w_px) if pending is None else max(base, w_px / NONFINITE_GROWTH)
+    if pending is None:
+        return float(w_px)
     m_prev, cost_j, J_ep_j, delta_prev = pending
     if delta_prev != delta_j:
         return float(w_px)
@@ -272,17 +312,15 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
         lin = problem.linearize(state.z, delta_j)
     except ArithmeticError as exc:  # overflow / floating-point errors of the model evaluation
         phase['linearize'] += 1e3 * (time.perf_counter() - t0)
-        return _finish(state, Outcome.NUMERICAL_ERROR,
-                       f'linearization at iteration {j} (delta={delta_j:.3g}) failed: '
-                       f'{type(exc).__name__}: {exc}', phase_ms=phase)
+        return _reject(state, f'linearization at iteration {j} (delta={delta_j:.3g}) failed: '
+                              f'{type(exc).__name__}: {exc}', phase)
     t_lin = time.perf_counter()
     bad = [] if lin.finite else ['<reported by linearize>']
     bad += _nonfinite_groups(lin)
     if bad:
         phase['linearize'] += 1e3 * (t_lin - t0)
-        return _finish(state, Outcome.NUMERICAL_ERROR,
-                       f'linearization at iteration {j} (delta={delta_j:.3g}) produced '
-                       f'non-finite values in {", ".join(bad)}', phase_ms=phase)
+        return _reject(state, f'linearization at iteration {j} (delta={delta_j:.3g}) produced '
+                              f'non-finite values in {", ".join(bad)}', phase)
     sub = state.subproblem
     diag = _violation(sub, lin)
     obj = lin.objective
@@ -328,11 +366,14 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
                 backoff = True
         done = (homotopy.done(s.eps_px, s.eps_ep, s.delta_min)
                 and _converged_px(s, res.J_px, w_px))
+    # a step from the iterate a rejection went back to keeps the count; one from a new
+    # iterate (its linearization was finite) starts it again
+    retrying = state.prev_z is not None and state.z is state.prev_z
     rec = IterationRecord(j + 1, delta_j, res.J_px, res.J_ep, res.cost, status_str, ms, elapsed,
                           delta_next=up.delta, rule=up.rule, M=up.M, objective=res.objective,
                           sub_iterations=res.iterations, inaccurate=res.inaccurate,
                           linearize_timings=dict(lin.timings), w_px=w_px, backoff=backoff,
-                          w_ep=w_ep, **diag)
+                          w_ep=w_ep, retry=retrying * state.rejections, **diag)
     z = res.z.copy()
     z.setflags(write=False)
     key = _best_key(res.J_ep, delta_j, j + 1, s.eps_ep)
@@ -346,7 +387,8 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
                               pending=None if raised else (merit_j, res.cost, res.J_ep, delta_j),
                               last_backoff=j + 1 if backoff else state.last_backoff,
                               last_penalty=j + 1 if raised else state.last_penalty,
-                              penalty_raises=state.penalty_raises + int(raised), **best)
+                              penalty_raises=state.penalty_raises + int(raised),
+                              prev_z=state.z, rejections=retrying * state.rejections, **best)
     if done:
         scaled = ('' if w_px == s.w_px else
                   f' (x (w_px {w_px:.3g} / {s.w_px:g})^2 = {res.J_px * (w_px / s.w_px) ** 2:.3g})')

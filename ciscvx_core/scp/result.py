@@ -34,6 +34,8 @@ class IterationRecord:
             1's ``rule``.
         w_ep: the exact-penalty weight of this subproblem (``ScpSettings.w_ep`` unless
             ``penalty_stall`` raised it; NaN when not recorded).
+        retry: > 0 when this subproblem was solved again, with a larger proximal weight,
+            after that many steps in a row were rejected (``nonfinite_retries``); 0 otherwise.
     """
 
     iteration: int
@@ -56,6 +58,7 @@ class IterationRecord:
     w_px: float = float('nan')
     backoff: bool = False
     w_ep: float = float('nan')
+    retry: int = 0
 
 
 @dataclass(frozen=True)
