@@ -85,6 +85,11 @@ def text(v):
     return '–' if v is None else str(v)
 
 
+def numbers(v):
+    """A list of integers, space-separated."""
+    return ' '.join(str(int(x)) for x in v)
+
+
 def percent(digits=0):
     return lambda v: f'{100.0 * v:.{digits}f} %' if _finite(v) else str(v)
 
@@ -279,6 +284,51 @@ def exploration_rule_rows(d):
         rows.append((f"`{r['task']}`", dict(r, settings_text=text,
                                             torque_change=r['torque_cost'] / literal - 1.0)))
     return rows
+
+
+SETTLE_FILES = tuple(f'settle_choice/settle_{v}.json' for v in ('0.01', '0.03', '0.05'))
+
+
+def _literal_torques():
+    """``{task stem: torque cost}`` of the literal runs of the committed ``bench_solve.json``
+    (the baseline the settle rows are compared with)."""
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', RESULTS,
+                        'bench_solve.json')
+    with open(path) as f:
+        d = json.load(f)
+    return {os.path.splitext(os.path.basename(t['task']))[0]: t['runs']['literal']['torque_cost']
+            for t in d['tasks'] if t['runs'].get('literal')}
+
+
+def settle_rows(d):
+    """A ``bench-solve --runs default --set homotopy_settle_px=V`` file: one row per task, its
+    default run with V, and the torque against the literal run of ``bench_solve.json``."""
+    literal = _literal_torques()
+    value = _settle_value(d)
+    rows = []
+    for t in d['tasks']:
+        stem = os.path.splitext(os.path.basename(t['task']))[0]
+        run = t['runs']['default']
+        rows.append((f'`{stem}`', dict(run, settle=value,
+                                       torque_change=run['torque_cost'] / literal[stem] - 1.0)))
+    return rows
+
+
+def _settle_value(d):
+    """The value of the file's ``--set homotopy_settle_px=V`` (bench-solve's note on it)."""
+    for note in d['notes']:
+        m = re.search(r"'homotopy_settle_px': '?([0-9.e+-]+)'?", note)
+        if m:
+            return m.group(1)
+    raise KeyError('homotopy_settle_px')
+
+
+def stance_rows(d):
+    """``sparsity_stance.json``: one row per task, its refinement subproblem with the stance
+    rows dense and patterned."""
+    return [(f"`{os.path.splitext(os.path.basename(r['task']))[0]}`",
+             dict(r, held_text=f"{r['held']} of {r['intervals_contacts']}"))
+            for r in d['stance']]
 
 
 def compile_rows(d):
@@ -852,6 +902,40 @@ TABLES = {
         ),
         note=('The figures of `bench_solve.json` as committed at that commit, before one kernel '
               'set served both terrain kinds and the refinement and before the stage loop.')),
+    'settle_choice': Table(
+        rows=tuple(('', f) for f in SETTLE_FILES), label='task', expand=settle_rows,
+        command='python -m ciscvx_core bench-solve --tasks config/monopod_reduced.yaml,'
+                'config/monopod_flat.yaml,config/biped_sinusoid.yaml --runs default '
+                '--no-preload --set homotopy_settle_px=V --json '
+                'benchmarks/results/settle_choice/settle_V.json',
+        columns=(
+            Column('`homotopy_settle_px`', 'settle'),
+            Column('SCP iterations', 'iterations', integer),
+            Column('descent + tail + refine', phase_split),
+            Column('torque cost [N²m²s]', 'torque_cost', fixed(1)),
+            Column('torque vs literal', 'torque_change', signed_percent),
+            Column('verified', 'verification.passed', yes_no),
+        ),
+        note=('One process per value, one after the other, on the code of this change; torque '
+              'against the `literal` runs of `bench_solve.json`.')),
+    'stance_pattern': Table(
+        rows=(('', 'sparsity_stance.json'),), label='task', expand=stance_rows,
+        command='python -m benchmarks.sparsity_patterns --stance config/TASK.yaml='
+                'benchmarks/results/solve/TASK/summary.json ... --iterations 6 --json '
+                'benchmarks/results/sparsity_stance.json',
+        columns=(
+            Column('held (interval, contact)', 'held_text'),
+            Column('A nnz, dense stance rows', 'nnz_dense', integer),
+            Column('patterned', 'nnz_patterned', integer),
+            Column('Clarabel [ms, median], dense', 'solve_ms.dense', fixed(1)),
+            Column('patterned', 'solve_ms.patterned', fixed(1)),
+            Column('interior-point iterations, dense', 'ip_iterations.dense', numbers),
+            Column('patterned', 'ip_iterations.patterned', numbers),
+            Column('optimum, max rel. difference', 'objective_rel_diff_max', sig(1)),
+        ),
+        note=('The same recorded refinement subproblems (from the naive guess at δ_min, '
+              'with the modes of the committed plan) solved both ways in one process, the '
+              'order alternating.')),
     'iteration_costs': Table(
         rows=(('', 'compile_profile.json'),), label='task', expand=iteration_cost_rows,
         command='python -m benchmarks.compile_profile --json benchmarks/results/'
