@@ -196,6 +196,8 @@ def test_a_step_to_a_nonfinite_linearization_is_rejected_and_retried_shorter():
     assert retried[0].w_px == pytest.approx(10.0 * before.w_px)
     assert res.history[retried[0].iteration].w_px == pytest.approx(SETTINGS.w_px)
     assert len(res.history) == toy.calls - 1          # the rejected step's NaN call: no record
+    rows = scp.history_rows(res.history, SETTINGS.delta_min)
+    assert [r['retry'] for r in rows] == [int(r.iteration == 4) for r in res.history]
     np.testing.assert_allclose(res.z, plain.z, atol=1e-4)
     off = scp.solve(Toy(nan_calls={4}), z0, SETTINGS.replace(nonfinite_retries=0))
     assert off.status == Outcome.NUMERICAL_ERROR and off.iterations == 3
@@ -380,8 +382,8 @@ def test_profile_counts_each_phase_and_update_of_the_toy_run():
     rows = scp.history_rows(out.history, SETTINGS.delta_min)
     assert [r['iteration'] for r in rows] == list(range(1, out.iterations + 1))
     assert set(rows[0]) == {'iteration', 'phase', 'delta', 'rule', 'J_px', 'J_ep', 'cost',
-                            'violation', 'worst_row', 'linearize_ms', 'canonicalize_ms',
-                            'solve_ms', 'other_ms'}
+                            'violation', 'worst_row', 'retry', 'linearize_ms',
+                            'canonicalize_ms', 'solve_ms', 'other_ms'}
     assert [r['phase'] for r in rows] == (['descent'] * by['descent'] + ['tail'] * by['tail']
                                           + ['refine'] * by['refine'])
     assert rows[-1]['rule'] == 'fixed' and rows[0]['delta'] == SETTINGS.delta0

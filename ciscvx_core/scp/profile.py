@@ -137,14 +137,15 @@ def _num(v):
 
 def history_rows(history, delta_min):
     """One dict per record (``summary.json``'s ``history``): ``iteration, phase, delta, rule,
-    J_px, J_ep, cost, violation, worst_row`` and the ms of each step phase
+    J_px, J_ep, cost, violation, worst_row, retry`` (``IterationRecord.retry``: > 0 for a
+    subproblem solved again after rejected steps) and the ms of each step phase
     (``linearize_ms, canonicalize_ms, solve_ms, other_ms``); NaN is written as None."""
     rows = []
     for rec, label in zip(history, phases(history, delta_min)):
         row = dict(iteration=int(rec.iteration), phase=label, delta=_num(rec.delta),
                    rule=rec.rule, J_px=_num(rec.J_px), J_ep=_num(rec.J_ep),
                    cost=_num(rec.cost), violation=_num(rec.violation),
-                   worst_row=rec.worst_row)
+                   worst_row=rec.worst_row, retry=int(rec.retry))
         for p in STEP_PHASES:
             row[f'{p}_ms'] = _num(rec.phase_ms.get(p, 0.0))
         rows.append(row)
