@@ -75,7 +75,8 @@ class ScpState:
             caller owns the convergence test of that iterate (``pipeline.solve``: the mode-fixed
             refinement's criteria, else :func:`resume`).
         w_px: the proximal weight of the next subproblem (None: ``settings.w_px``); it moves
-            only with ``prox_growth`` > 1 (:func:`prox_weight`).
+            with ``prox_growth`` > 1 (:func:`prox_weight`), and for one step after a rejected
+            step (:func:`_reject`).
         pending: what the ratio test of the next iteration needs of the last step, ``(merit
             at z_{j-1}, cost at z_j, J_ep_j, delta_{j-1})``, or None.
         last_backoff: the iteration of the last stall back-off of delta (0: none yet).
