@@ -75,7 +75,7 @@ class ScpState:
             caller owns the convergence test of that iterate (``pipeline.solve``: the mode-fixed
             refinement's criteria, else :func:`resume`).
         w_px: the proximal weight of the next subproblem (None: ``settings.w_px``); it moves
-            with ``prox_growth`` > 1 (:func:`prox_weight`), and for one step after a rejected
+            with ``prox_growth`` > 1 (:func:`prox_weight`), and grows after a rejected
             step (:func:`_reject`).
         pending: what the ratio test of the next iteration needs of the last step, ``(merit
             at z_{j-1}, cost at z_j, J_ep_j, delta_{j-1})``, or None.
