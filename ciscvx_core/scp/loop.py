@@ -374,7 +374,7 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
                           delta_next=up.delta, rule=up.rule, M=up.M, objective=res.objective,
                           sub_iterations=res.iterations, inaccurate=res.inaccurate,
                           linearize_timings=dict(lin.timings), w_px=w_px, backoff=backoff,
-                          w_ep=w_ep, retry=retrying * state.rejections, **diag)
+                          w_ep=w_ep, retry=state.rejections if retrying else 0, **diag)
     z = res.z.copy()
     z.setflags(write=False)
     key = _best_key(res.J_ep, delta_j, j + 1, s.eps_ep)
@@ -389,7 +389,8 @@ def step(problem: ScpProblem, state: ScpState) -> ScpState:
                               last_backoff=j + 1 if backoff else state.last_backoff,
                               last_penalty=j + 1 if raised else state.last_penalty,
                               penalty_raises=state.penalty_raises + int(raised),
-                              prev_z=state.z, rejections=retrying * state.rejections, **best)
+                              prev_z=state.z, rejections=state.rejections if retrying else 0,
+                              **best)
     if done:
         scaled = ('' if w_px == s.w_px else
                   f' (x (w_px {w_px:.3g} / {s.w_px:g})^2 = {res.J_px * (w_px / s.w_px) ** 2:.3g})')

@@ -1,9 +1,9 @@
 """Structural sparsity patterns of the constraint groups of ``problem.py`` (``Term.pattern``).
 
 Each function returns ``{term index: boolean pattern (r, w)}`` for one group (``stance``:
-``(K, r, w)``, per interval), derived from the
-math of that group (every entry outside the pattern is zero for every iterate, every terrain of
-the given kind and every goal of the task). ``test/test_sparsity_patterns.py`` checks them
+``(K, r, w)``, per interval), derived from the math of that group (every entry outside the
+pattern is zero for every iterate, every terrain of the given kind and every goal of the task;
+for ``stance``, for the modes the refinement holds). ``test/test_sparsity_patterns.py`` checks them
 against the JAX Jacobians of real problems. Conventions (``dynamics/kinematics.py``): link ``l``
 has ``q[3l:3l+3] = (x, z, θ)`` and ``v[3l:3l+3] = (ẋ, ż, ω)``; the control is
 ``u = (τ (na,), (φᵗ, φⁿ) per contact (2 nc,), γ (nc,))``; ``x̃ = (q, v, y)``.
@@ -379,8 +379,8 @@ def group_patterns(problem):
     """``{group name: {term index: pattern}}`` for the term groups of a ``CitoProblem``.
 
     Groups not listed (``horizon``) stay dense. The patterns use the problem's terrain kind,
-    goal masks and ``complementarity_average``, and the ``stance`` group's (the refinement's)
-    its fixed modes, per interval (:func:`stance_pattern`); a term count other than expected (the
+    goal masks and ``complementarity_average``; the refinement's ``stance`` group's use its
+    fixed modes, per interval (:func:`stance_pattern`). A term count other than expected (the
     transcription changed) raises a ``ValueError`` instead of returning a wrong pattern.
     """
     model, aug = problem.model, problem.aug
