@@ -289,21 +289,20 @@ def exploration_rule_rows(d):
 SETTLE_FILES = tuple(f'settle_choice/settle_{v}.json' for v in ('0.01', '0.03', '0.05'))
 
 
-def _literal_torques():
-    """``{task stem: torque cost}`` of the literal runs of the committed ``bench_solve.json``
-    (the baseline the settle rows are compared with)."""
-    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', RESULTS,
-                        'bench_solve.json')
-    with open(path) as f:
+def _literal_torques(results):
+    """``{task stem: torque cost}`` of the literal runs of ``bench_solve.json`` in the folder
+    ``results`` (the baseline the settle rows are compared with)."""
+    with open(os.path.join(results, 'bench_solve.json')) as f:
         d = json.load(f)
     return {os.path.splitext(os.path.basename(t['task']))[0]: t['runs']['literal']['torque_cost']
             for t in d['tasks'] if t['runs'].get('literal')}
 
 
-def settle_rows(d):
+def settle_rows(d, results):
     """A ``bench-solve --runs default --set homotopy_settle_px=V`` file: one row per task, its
-    default run with V, and the torque against the literal run of ``bench_solve.json``."""
-    literal = _literal_torques()
+    default run with V, and the torque against the literal run of ``results``'
+    ``bench_solve.json``."""
+    literal = _literal_torques(results)
     value = _settle_value(d)
     rows = []
     for t in d['tasks']:
@@ -558,6 +557,7 @@ class Table:
     missing: str = ''      # a sentence shown while a file is not committed
     placeholder_keys: bool = False   # key names are guesses: refused once the files exist
     expand: object = None  # data -> [(label, row dict)]: several rows from one file
+    expand_reads: bool = False  # expand is (data, results folder): it reads another file there
 
 
 BENCH_SOLVE_CMD = ('python -m ciscvx_core bench-solve --tasks config/monopod_reduced.yaml,'
@@ -904,6 +904,7 @@ TABLES = {
               'set served both terrain kinds and the refinement and before the stage loop.')),
     'settle_choice': Table(
         rows=tuple(('', f) for f in SETTLE_FILES), label='task', expand=settle_rows,
+        expand_reads=True,
         command='python -m ciscvx_core bench-solve --tasks config/monopod_reduced.yaml,'
                 'config/monopod_flat.yaml,config/biped_sinusoid.yaml --runs default '
                 '--no-preload --set homotopy_settle_px=V --json '
@@ -1245,7 +1246,9 @@ def render(name, spec, root):
             data.append((label, rel, json.load(f)))
     if spec.expand is not None:
         try:
-            data = [(label, rel, row) for _, rel, d in data for label, row in spec.expand(d)]
+            args = (os.path.join(root, RESULTS),) if spec.expand_reads else ()
+            data = [(label, rel, row) for _, rel, d in data
+                    for label, row in spec.expand(d, *args)]
         except (KeyError, IndexError, TypeError) as exc:
             raise SpecError(f'table {name!r}: {spec.expand.__name__} failed on its file '
                             f'({exc!r})') from None
