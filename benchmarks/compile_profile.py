@@ -4,8 +4,10 @@ time (docs/solver.md, "The first goal").
     python -m benchmarks.compile_profile --json benchmarks/results/compile_profile.json \
         [--robots monopod biped] [--calls 240] [--before REV]
 
-For each robot and each ``rk_stage_loop`` (false, the default: the linearization's sensitivities
-unrolled; true: looped like every other integration), in a fresh process on an empty JAX cache:
+For each robot and both ways of the linearization's sensitivities (unrolled, ``rk_stage_loop``
+false, and looped like every other integration, true; setting ``rk_stage_loop_links`` picks one
+by the robot's link count, and each row's ``default`` says whether it is the robot's default),
+in a fresh process on an empty JAX cache:
 the stand-still task of ``pipeline.preload`` on sinusoid terrain (one kernel set serves both
 kinds), and for each jitted kernel of ``transcription.kernels`` the seconds of ``trace`` (Python
 tracing to a jaxpr), ``lower`` (to StableHLO) and ``compile`` (XLA). Then, in one more process
@@ -32,7 +34,7 @@ KERNELS = ('linearize', 'dense', 'dense_verify', 'pointwise', 'verification_poin
 
 
 def _setup(robot, loop, guess=True):
-    """The preload task's problem on sinusoid terrain with ``rk_stage_loop`` = ``loop``, its
+    """The preload task's problem on sinusoid terrain, its sensitivities looped when ``loop``, its
     refinement variant, and the arguments of each kernel: at the initial guess, or (``guess``
     false: nothing is called before the kernels are measured) zeros of the same shapes."""
     import numpy as np
@@ -42,7 +44,7 @@ def _setup(robot, loop, guess=True):
     from ciscvx_core.pipeline import build_problem, preload_task, robot_model
     from ciscvx_core.transcription.modes import ModeFix
 
-    settings = SolverSettings(rk_stage_loop=bool(loop))
+    settings = SolverSettings(rk_stage_loop_links=1000 if loop else 0)
     model = robot_model(robot, settings)
     task = preload_task(model, 'sinusoid')
     problem = build_problem(task, settings, model)
@@ -68,8 +70,10 @@ def _setup(robot, loop, guess=True):
 
 
 def _child_compile(robot, loop):
-    """One robot and ``rk_stage_loop``, in this fresh process on an empty cache:
+    """One robot, looped or not, in this fresh process on an empty cache:
     ``{kernel: {trace_s, lower_s, compile_s}}``."""
+    from ciscvx_core.config import SolverSettings
+    from ciscvx_core.transcription.problem import stage_loop
     import time
     problem, _, args = _setup(robot, loop, guess=False)
     out = {}
@@ -83,12 +87,13 @@ def _child_compile(robot, loop):
         lowered.compile()
         t3 = time.perf_counter()
         out[name] = dict(trace_s=t1 - t0, lower_s=t2 - t1, compile_s=t3 - t2)
-    return dict(robot=robot, rk_stage_loop=bool(loop), kernels=out,
+    default = stage_loop(problem.model, SolverSettings()) == bool(loop)
+    return dict(robot=robot, rk_stage_loop=bool(loop), default=default, kernels=out,
                 total_s=sum(sum(v.values()) for v in out.values()), intervals=problem.N - 1)
 
 
 def _child_run(robot, calls, rounds=6):
-    """Milliseconds per linearization call for both ``rk_stage_loop`` values in one process,
+    """Milliseconds per linearization call, looped and unrolled, in one process,
     their rounds interleaved (the machine's load drifts): ``{loop: {'algorithm_1',
     'refinement'}}``, the median over all calls, stance rows off and on."""
     import time

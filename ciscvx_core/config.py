@@ -199,11 +199,12 @@ _TABLE = (
         ('substeps', int, 10, (1, 100), 'Runge-Kutta substeps per interval'),
         ('integrator_order', int, 5, (4, 5), "fixed-step Runge-Kutta scheme of the "
          "transcription: 4 classical RK4, 5 the fifth-order weights of Fehlberg's RK4(5) pair"),
-        ('rk_stage_loop', bool, False, None, "the linearization's interval sensitivities "
-         'run their RK stages in a loop whose body evaluates the dynamics once, as every '
-         'other integration does (the same arithmetic from a graph about the stage count '
-         'smaller: a shorter first compile, but slower linearizations on the larger robots); '
-         'false: unrolled'),
+        ('rk_stage_loop_links', int, 2, (0, 1000), "the linearization's interval "
+         'sensitivities run their RK stages in a loop whose body evaluates the dynamics once, '
+         'as every other integration does, on a robot of at most this many links, and '
+         'unrolled on a larger one (0: unrolled on every robot). Looped: the same arithmetic '
+         'from a graph about the stage count smaller, so a shorter first compile; measured per '
+         'call no slower on the 2-link monopod, about half again as long on the 5-link biped'),
         ('seed', int, 0, (0, 2 ** 31 - 1), 'seed of the initial guess (contact forces sampled '
          'from the friction cone)'),
         ('guess_start_load', bool, False, None, "naive guess: the contacts on the ground at "

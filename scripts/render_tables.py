@@ -287,12 +287,14 @@ def exploration_rule_rows(d):
 
 
 SETTLE_FILES = tuple(f'settle_choice/settle_{v}.json' for v in ('0.01', '0.03', '0.05'))
+#: the benchmark run on the settle runs' code, whose literal plans they are compared with
+SETTLE_BASELINE = 'before_shared_points/bench_solve.json'
 
 
 def _literal_torques(results):
-    """``{task stem: torque cost}`` of the literal runs of ``bench_solve.json`` in the folder
-    ``results`` (the baseline the settle rows are compared with)."""
-    with open(os.path.join(results, 'bench_solve.json')) as f:
+    """``{task stem: torque cost}`` of the literal runs of :data:`SETTLE_BASELINE` in the
+    folder ``results`` (the baseline the settle rows are compared with)."""
+    with open(os.path.join(results, SETTLE_BASELINE)) as f:
         d = json.load(f)
     return {os.path.splitext(os.path.basename(t['task']))[0]: t['runs']['literal']['torque_cost']
             for t in d['tasks'] if t['runs'].get('literal')}
@@ -301,7 +303,7 @@ def _literal_torques(results):
 def settle_rows(d, results):
     """A ``bench-solve --runs default --set homotopy_settle_px=V`` file: one row per task, its
     default run with V, and the torque against the literal run of ``results``'
-    ``bench_solve.json``."""
+    :data:`SETTLE_BASELINE`."""
     literal = _literal_torques(results)
     value = _settle_value(d)
     rows = []
@@ -331,14 +333,16 @@ def stance_rows(d):
 
 
 def compile_rows(d):
-    """``compile_profile.json``: one row per robot and ``rk_stage_loop``, with the seconds of
-    the linearization kernel apart and summed over the others."""
+    """``compile_profile.json``: one row per robot, sensitivities unrolled or looped (its
+    default marked, setting ``rk_stage_loop_links``), with the seconds of the linearization
+    kernel apart and summed over the others."""
     out = []
     for r in d['rows']:
         lin = r['kernels']['linearize']
         rest = [v for k, v in r['kernels'].items() if k != 'linearize']
         out.append((f"`{r['robot']}`", dict(
-            r, loop='`true`' if r['rk_stage_loop'] else '`false` (default)',
+            r, loop=('looped' if r['rk_stage_loop'] else 'unrolled')
+            + (' (default)' if r.get('default') else ''),
             lin_trace=lin['trace_s'] + lin['lower_s'], lin_compile=lin['compile_s'],
             rest=sum(sum(v.values()) for v in rest))))
     return out
@@ -539,6 +543,29 @@ def cheetah_seed_rows(d):
     return [(str(r['seed']), r) for r in body['tracking_per_seed']]
 
 
+def code_ab_rows(d):
+    """``benchmarks/code_ab.py``'s file: one row per task and code version (``before`` at its
+    git revision, ``after`` the change), the repeats' seconds and the milliseconds per SCP
+    iteration of the linearization and of Clarabel, each the median over the repeats."""
+    import statistics
+    out = []
+    for task in dict.fromkeys(r['task'] for r in d['rows']):
+        for code_ in ('before', 'after'):
+            rows = [r for r in d['rows'] if r['task'] == task and r['code'] == code_]
+            per = [{k: v / max(r['iterations'], 1) for k, v in r['phase_ms'].items()}
+                   for r in rows]
+            stem = os.path.splitext(os.path.basename(task))[0]
+            label = d['before'] if code_ == 'before' else 'this change'
+            out.append((f'`{stem}`', dict(
+                version=label, iterations=' / '.join(str(r['iterations']) for r in rows),
+                seconds=' / '.join(f"{r['solve_time_s']:.1f}" for r in rows),
+                median_s=statistics.median(r['solve_time_s'] for r in rows),
+                lin_ms=statistics.median(p['linearize'] for p in per),
+                solve_ms=statistics.median(p['solve'] for p in per),
+                verified=all(r['verified'] and r['valid'] for r in rows))))
+    return out
+
+
 @dataclass(frozen=True)
 class Column:
     header: str
@@ -558,6 +585,20 @@ class Table:
     placeholder_keys: bool = False   # key names are guesses: refused once the files exist
     expand: object = None  # data -> [(label, row dict)]: several rows from one file
     expand_reads: bool = False  # expand is (data, results folder): it reads another file there
+
+
+COMPILE_COLUMNS = (
+    Column("linearization's RK stages", 'loop'),
+    Column('linearization: trace + lower [s]', 'lin_trace', fixed(1)),
+    Column('linearization: XLA compile [s]', 'lin_compile', fixed(1)),
+    Column('other kernels [s]', 'rest', fixed(1)),
+    Column('all kernels [s]', 'total_s', fixed(1)),
+    Column('linearization, Algorithm 1 [ms/call]', 'linearize_run_ms.algorithm_1', fixed(1)),
+    Column('linearization, refinement [ms/call]', 'linearize_run_ms.refinement', fixed(1)),
+)
+COMPILE_NOTE = ('Seconds: each row in a fresh process on an empty JAX cache, the preload task on '
+                'sinusoid terrain; ms per call: the median at that task\'s initial guess, both '
+                'ways\' kernels in one process, their calls interleaved in rounds.')
 
 
 BENCH_SOLVE_CMD = ('python -m ciscvx_core bench-solve --tasks config/monopod_reduced.yaml,'
@@ -877,20 +918,15 @@ TABLES = {
         rows=(('', 'compile_profile.json'),), label='robot', expand=compile_rows,
         command='python -m benchmarks.compile_profile --json benchmarks/results/'
                 'compile_profile.json',
-        columns=(
-            Column('`rk_stage_loop`', 'loop'),
-            Column('linearization: trace + lower [s]', 'lin_trace', fixed(1)),
-            Column('linearization: XLA compile [s]', 'lin_compile', fixed(1)),
-            Column('other kernels [s]', 'rest', fixed(1)),
-            Column('all kernels [s]', 'total_s', fixed(1)),
-            Column('linearization, Algorithm 1 [ms/call]', 'linearize_run_ms.algorithm_1',
-                   fixed(1)),
-            Column('linearization, refinement [ms/call]', 'linearize_run_ms.refinement',
-                   fixed(1)),
-        ),
-        note=('Seconds: each row in a fresh process on an empty JAX cache, the preload task on '
-              'sinusoid terrain; ms per call: the median at that task\'s initial guess, both '
-              'settings\' kernels in one process, their calls interleaved in rounds.')),
+        columns=COMPILE_COLUMNS, note=COMPILE_NOTE),
+    'compile_profile_before': Table(
+        rows=(('', 'before_shared_points/compile_profile.json'),), label='robot',
+        expand=compile_rows,
+        command='python -m benchmarks.compile_profile --json benchmarks/results/'
+                'before_shared_points/compile_profile.json, on the code of 05385c0',
+        columns=COMPILE_COLUMNS,
+        note=COMPILE_NOTE + ' The code before the stance rows moved onto the dynamics\' points '
+        'and before the loop was chosen by the link count, run just before the table above.'),
     'preload_before': Table(
         rows=(('', 'compile_profile.json'),), label='robot', expand=preload_before_rows,
         command='python -m benchmarks.compile_profile --json benchmarks/results/'
@@ -902,6 +938,22 @@ TABLES = {
         ),
         note=('The figures of `bench_solve.json` as committed at that commit, before one kernel '
               'set served both terrain kinds and the refinement and before the stage loop.')),
+    'code_ab': Table(
+        rows=(('', 'shared_points_ab.json'),), label='task', expand=code_ab_rows,
+        command='python -m benchmarks.code_ab --before 05385c0 --tasks '
+                'config/biped_sinusoid.yaml --repeats 2 --json '
+                'benchmarks/results/shared_points_ab.json',
+        columns=(
+            Column('code', 'version', code),
+            Column('SCP iterations, each repeat', 'iterations'),
+            Column('solve [s], each repeat', 'seconds'),
+            Column('solve [s], median', 'median_s', fixed(1)),
+            Column('linearize [ms/iteration]', 'lin_ms', fixed(1)),
+            Column('Clarabel [ms/iteration]', 'solve_ms', fixed(1)),
+            Column('converged and verified', 'verified', yes_no),
+        ),
+        note=('Each solve in a fresh process, the two versions alternating, on one machine in '
+              'one sitting.')),
     'settle_choice': Table(
         rows=tuple(('', f) for f in SETTLE_FILES), label='task', expand=settle_rows,
         expand_reads=True,
@@ -917,8 +969,9 @@ TABLES = {
             Column('torque vs literal', 'torque_change', signed_percent),
             Column('verified', 'verification.passed', yes_no),
         ),
-        note=('One process per value, one after the other, on the code of this change; torque '
-              'against the `literal` runs of `bench_solve.json`.')),
+        note=('One process per value, one after the other, on the code of that change; torque '
+              'against the `literal` runs of the benchmark on the same code, '
+              '`before_shared_points/bench_solve.json`.')),
     'stance_pattern': Table(
         rows=(('', 'sparsity_stance.json'),), label='task', expand=stance_rows,
         command='python -m benchmarks.sparsity_patterns --stance config/TASK.yaml='

@@ -54,6 +54,40 @@ def test_interval_sensitivities_match_central_differences(name, order, loop):
     assert float(jnp.abs(B1[:, model.n_act:model.n_act + 2 * model.n_contacts]).max()) > 1e-4
 
 
+@pytest.mark.parametrize('loop', [False, True])
+def test_trajectory_sensitivities_hold_every_substep_points_jacobian(loop):
+    """``trajectory_sensitivities`` on the biped (RKF5): its points are ``rk_foh_trajectory``'s,
+    its last entries ``interval_sensitivities``' (to rounding), and the Jacobian of a middle
+    point, the one the refinement's stance rows are chained through, matches central
+    differences of that point."""
+    model = load_robot('biped')
+    rhs = D.make_rhs(model, SINE)
+    x0, u0, u1, s = _interval_data(model, 5)
+    nx, nu, mid = model.nx, model.nu, SUBSTEPS // 2
+    xs, A, B0, B1, S = jax.jit(lambda *a: D.trajectory_sensitivities(rhs, *a, SUBSTEPS, 5,
+                                                                     loop))(x0, u0, u1, s)
+    assert xs.shape == (SUBSTEPS + 1, nx) and A.shape == (SUBSTEPS + 1, nx, nx)
+    assert B0.shape == B1.shape == (SUBSTEPS + 1, nx, nu) and S.shape == (SUBSTEPS + 1, nx)
+    np.testing.assert_allclose(xs, D.rk_foh_trajectory(rhs, x0, u0, u1, s, SUBSTEPS, 5, loop),
+                               rtol=0, atol=1e-13)
+    end = jax.jit(lambda *a: D.interval_sensitivities(rhs, *a, SUBSTEPS, 5, loop))(x0, u0, u1,
+                                                                                   s)
+    for a, b in zip(end, (xs[-1], A[-1], B0[-1], B1[-1], S[-1])):
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * max(1.0, float(jnp.abs(a).max())))
+    np.testing.assert_array_equal(A[0], np.eye(nx))          # the first point is x0 itself
+    z0 = jnp.concatenate([x0, u0, u1, jnp.array([s])])
+
+    def point(z):
+        return D.rk_foh_trajectory(rhs, z[:nx], z[nx:nx + nu], z[nx + nu:nx + 2 * nu], z[-1],
+                                   SUBSTEPS, 5, loop)[mid]
+
+    eps = 1e-6 * jnp.maximum(1.0, jnp.abs(z0))
+    fd = jax.jit(jax.vmap(lambda e: point(z0 + e) - point(z0 - e)))(jnp.diag(eps)).T / (2 * eps)
+    ad = jnp.concatenate([A[mid], B0[mid], B1[mid], S[mid][:, None]], axis=1)
+    rel = float(jnp.linalg.norm(ad - fd) / jnp.linalg.norm(ad))
+    assert rel < 1e-7, rel
+
+
 def _eqn_count(jaxpr):
     """Equations of a jaxpr, counting those of every sub-jaxpr (loop bodies) once."""
     n = 0

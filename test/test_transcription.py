@@ -345,3 +345,17 @@ def test_initial_guess_with_start_static_balances_the_start(small):
     assert np.all(b['Phi'][0] == 0.0)
     np.testing.assert_array_equal(b['U'][1:], a['U'][1:])
     np.testing.assert_array_equal(b['Phi'][1:], a['Phi'][1:])
+
+
+def test_rk_stage_loop_links_loops_the_sensitivities_of_the_small_robots_only():
+    """``rk_stage_loop_links``: by default (2) the 2-link monopod's linearization loops its RK
+    stages and the 5-link biped's unrolls them; 0 unrolls both, 5 loops both; a negative count
+    is refused."""
+    from ciscvx_core.transcription.problem import stage_loop
+    mono, biped = robot_model('monopod'), robot_model('biped')
+    assert (mono.n_links, biped.n_links) == (2, 5)
+    assert stage_loop(mono, SolverSettings()) and not stage_loop(biped, SolverSettings())
+    assert not stage_loop(mono, SolverSettings(rk_stage_loop_links=0))
+    assert stage_loop(biped, SolverSettings(rk_stage_loop_links=5))
+    with pytest.raises(ValueError, match='rk_stage_loop_links'):
+        SolverSettings(rk_stage_loop_links=-1)

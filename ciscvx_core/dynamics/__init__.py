@@ -2,7 +2,7 @@
 from .contact import ContactKinematics, contact_frames, contact_kinematics, lambda_c, rho_c
 from .impact import ImpactVelocities, impact_map, impact_velocities
 from .integrator import (interval_sensitivities, rk4_foh, rk4_foh_trajectory, rk_foh,
-                         rk_foh_trajectory)
+                         rk_foh_trajectory, trajectory_sensitivities)
 from .kinematics import (contact_jacobian_transpose, contact_jacobians, contact_points,
                          contact_velocities, joint_angles, joint_constraint_bias,
                          joint_constraint_jacobian, joint_constraint_times,
@@ -30,4 +30,5 @@ __all__ = [
     'rk4_foh', 'rk4_foh_trajectory', 'rk_foh', 'rk_foh_trajectory',
     'signed_distance', 'smooth_abs', 'smooth_norm', 'smooth_ramp',
     'split_control', 'state_derivative', 'terrain_from_dict', 'terrain_to_dict', 'to_mujoco',
+    'trajectory_sensitivities',
 ]

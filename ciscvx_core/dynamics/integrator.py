@@ -126,12 +126,32 @@ def rk4_foh_trajectory(rhs, x0, u0, u1, s, substeps):
     return rk_foh_trajectory(rhs, x0, u0, u1, s, substeps, 4)
 
 
+def _sensitivities(flow, x0, u0, u1, s):
+    """``flow(x0, u0, u1, s)`` (an array of states, the last axis x's) and its Jacobians with
+    respect to the four arguments, by ``jax.jacfwd``."""
+    def f(x0_, u0_, u1_, s_):
+        xs = flow(x0_, u0_, u1_, s_)
+        return xs, xs
+    (A, B0, B1, S), xs = jax.jacfwd(f, argnums=(0, 1, 2, 3), has_aux=True)(
+        x0, u0, u1, jnp.asarray(s, dtype=jnp.result_type(float)))
+    return xs, A, B0, B1, S
+
+
 def interval_sensitivities(rhs, x0, u0, u1, s, substeps, order=4, stage_loop=False):
     """``(x1, A, B0, B1, S)``: the end state (nx,) and its Jacobians with respect to x0
     (nx, nx), u0 (nx, nu), u1 (nx, nu) and the dilation s (nx,), by ``jax.jacfwd``."""
-    def f(x0_, u0_, u1_, s_):
-        x1 = rk_foh(rhs, x0_, u0_, u1_, s_, substeps, order, stage_loop)
-        return x1, x1
-    (A, B0, B1, S), x1 = jax.jacfwd(f, argnums=(0, 1, 2, 3), has_aux=True)(
-        x0, u0, u1, jnp.asarray(s, dtype=jnp.result_type(float)))
-    return x1, A, B0, B1, S
+    def flow(x0_, u0_, u1_, s_):
+        return rk_foh(rhs, x0_, u0_, u1_, s_, substeps, order, stage_loop)
+    return _sensitivities(flow, x0, u0, u1, s)
+
+
+def trajectory_sensitivities(rhs, x0, u0, u1, s, substeps, order=4, stage_loop=False):
+    """``(xs, A, B0, B1, S)``: every substep state ``xs (substeps + 1, nx)`` (the first being
+    ``x0``, as :func:`rk_foh_trajectory`) and its Jacobians with respect to x0
+    ``(substeps + 1, nx, nx)``, u0 and u1 ``(substeps + 1, nx, nu)`` and the dilation s
+    ``(substeps + 1, nx)``, by ``jax.jacfwd``. Forward mode carries the tangents through every
+    step anyway, so over :func:`interval_sensitivities` (the last entry of each) the points'
+    Jacobians cost their storage only."""
+    def flow(x0_, u0_, u1_, s_):
+        return rk_foh_trajectory(rhs, x0_, u0_, u1_, s_, substeps, order, stage_loop)
+    return _sensitivities(flow, x0, u0, u1, s)

@@ -20,7 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import dynamics as dyn
-from ..dynamics.integrator import interval_sensitivities, rk_foh_trajectory
+from ..dynamics.integrator import (interval_sensitivities, rk_foh_trajectory,
+                                   trajectory_sensitivities)
 from . import nodes
 from .augmented import (N_CC, AugmentedLayout, augmented_rhs, interval_integrands,
                         swing_node_rows)
@@ -90,18 +91,32 @@ def linearize_all(model, sc, substeps, order, stage_loop, cc_average, weight_lam
     the traced ``params['stance']`` is 1 (the refinement) and zeros of the same shapes when it
     is 0 (Algorithm 1, whose problem has no stance group): a ``lax.cond``, so one compiled
     kernel serves both and Algorithm 1 does not pay for the rows; ``stance_substeps``: the RK
-    substeps of the integration those points come from (a finer one than the dynamics' holds
-    the rows between the dynamics' substep points too).
+    substeps of the integration those points come from. At the dynamics' own ``substeps`` (the
+    default) the points are those of the dynamics' integration, and their Jacobians come from
+    its forward-mode pass (``trajectory_sensitivities``), chained through the rows by one JVP
+    per column (``stance_from_points``): the interval is integrated once per call. A finer
+    count integrates each interval again for the rows (``stance_fn``), and so holds them
+    between the dynamics' substep points too.
     """
     terrain, sc = _bind(model, sc, params)
     nq, nx, nc = model.nq, model.nx, model.n_contacts
     aug = AugmentedLayout(nq, nc, sc.swing)
     rhs = partial(augmented_rhs, model, terrain, sc)
 
-    def one_interval(x0, u0, u1, s):
-        return interval_sensitivities(rhs, x0, u0, u1, s, substeps, order, stage_loop)
+    # the stance rows sit on the dynamics' own substep points unless refine_substeps asks for
+    # a finer integration: then the points and their Jacobians come from the dynamics' pass
+    shared = stance_substeps == substeps
+    if shared:
+        def one_interval(x0, u0, u1, s):
+            return trajectory_sensitivities(rhs, x0, u0, u1, s, substeps, order, stage_loop)
 
-    x1, A, B0, B1, Sv = jax.vmap(one_interval)(Xp[:-1], U[:, 0], U[:, 1], S)
+        pts = jax.vmap(one_interval)(Xp[:-1], U[:, 0], U[:, 1], S)   # (K, P, ...) each
+        x1, A, B0, B1, Sv = (a[:, -1] for a in pts)
+    else:
+        def one_interval(x0, u0, u1, s):
+            return interval_sensitivities(rhs, x0, u0, u1, s, substeps, order, stage_loop)
+
+        x1, A, B0, B1, Sv = jax.vmap(one_interval)(Xp[:-1], U[:, 0], U[:, 1], S)
     out = {'dynamics': _group(Xm[1:] - x1, -A, -jnp.concatenate([B0, B1], axis=-1),
                               -Sv[..., None])}
 
@@ -157,25 +172,46 @@ def linearize_all(model, sc, substeps, order, stage_loop, cc_average, weight_lam
     def physical_rhs(x, u):          # y never feeds back: integrate (q, v) alone
         return dyn.state_derivative(model, terrain, x, u)
 
-    def lam_points(x0, u0, u1, s):
-        xs = rk_foh_trajectory(physical_rhs, x0, u0, u1, s, stance_substeps, order, True)
+    def lam_sd(x, u):
+        _, phi, gamma = dyn.split_control(model, u)
+        ck = dyn.contact_kinematics(model, terrain, x[:nq], x[nq:nx])
+        return (dyn.lambda_c(ck.vt, phi[:, 0], gamma, h_f) / sc.velocity, ck.sd / sc.length)
 
-        def lam_sd(x, u):
-            _, phi, gamma = dyn.split_control(model, u)
-            ck = dyn.contact_kinematics(model, terrain, x[:nq], x[nq:])
-            return (dyn.lambda_c(ck.vt, phi[:, 0], gamma, h_f) / sc.velocity,
-                    ck.sd / sc.length)
-        return jax.vmap(lam_sd)(xs, _foh_points(u0, u1, stance_substeps))   # 2 × (P, nc)
+    def rows_at(xs, us, mask):         # xs (P, nx), us (P, nu): the rows of one interval
+        lam, sd = jax.vmap(lam_sd)(xs, us)                                  # 2 × (P, nc)
+        return nodes.stance_rows(lam, sd, mask, params['stance_eps'], params['stance_lift'])
 
     def stance_fn(x0, u01, s, mask):
         u = u01.reshape(2, -1)
-        lam, sd = lam_points(x0, u[0], u[1], s)
-        return nodes.stance_rows(lam, sd, mask, params['stance_eps'], params['stance_lift'])
+        xs = rk_foh_trajectory(physical_rhs, x0, u[0], u[1], s, stance_substeps, order, True)
+        return rows_at(xs, _foh_points(u[0], u[1], stance_substeps), mask)
 
     def stance_group(xs_, u01_, S_, mask):
+        if shared:
+            return stance_from_points(u01_, mask)
         jst = jax.vmap(jax.jacfwd(stance_fn, argnums=(0, 1, 2)))(xs_, u01_, S_, mask)
         return _group(jax.vmap(stance_fn)(xs_, u01_, S_, mask), jst[0], jst[1],
                       jst[2][..., None])
+
+    def stance_from_points(u01_, mask):
+        # chain rule through the dynamics' points: d rows = (∂rows/∂x_p) dx_p + (∂rows/∂u_p)
+        # du_p, with dx_p = [A_p B0_p B1_p S_p] d(x0, u0, u1, s) (physical rows and x0 columns;
+        # y never feeds back) and the FOH du_p = (1 − τ_p) du0 + τ_p du1
+        xs, A_p, B0_p, B1_p, S_p = pts
+        nu = u01_.shape[1] // 2
+        tx = jnp.concatenate([A_p[..., :nx, :nx], B0_p[..., :nx, :], B1_p[..., :nx, :],
+                              S_p[..., :nx, None]], axis=-1)          # (K, P, nx, w)
+        tau = jnp.linspace(0.0, 1.0, substeps + 1)[:, None, None]
+        eye = jnp.eye(nu)
+        tu = jnp.concatenate([jnp.zeros((substeps + 1, nu, nx)), (1.0 - tau) * eye, tau * eye,
+                              jnp.zeros((substeps + 1, nu, 1))], axis=-1)  # (P, nu, w)
+        us = jax.vmap(lambda u: _foh_points(u[:nu], u[nu:], substeps))(u01_)   # (K, P, nu)
+
+        def one(x, u, m, t):
+            value, push = jax.linearize(lambda a, b: rows_at(a, b, m), x[:, :nx], u)
+            return value, jax.vmap(push, in_axes=(-1, -1), out_axes=-1)(t, tu)
+        value, jac = jax.vmap(one)(xs, us, mask, tx)                 # (K, r), (K, r, w)
+        return _group(value, jac[..., :nx], jac[..., nx:nx + 2 * nu], jac[..., -1:])
 
     def no_stance(xs_, u01_, S_, mask):
         K, rows = S_.shape[0], stance_row_count(nc, stance_substeps)
@@ -309,9 +345,9 @@ def kernels_for(model, sc, substeps, verify_substeps, cc_average=True, weight_la
     reference). ``stance_substeps``: the RK substeps of the stance rows' points (0: ``substeps``).
     ``stage_loop``: the interval sensitivities of the linearization run their RK stages in a
     loop too (``dynamics.integrator``): the smallest graph and compile, but slower calls on the
-    larger robots. Every other integration here (the stance rows', the plan's and the
-    verification's) always loops: none of them is on Algorithm 1's path, where a call's time
-    counts every iteration.
+    larger robots (``problem.stage_loop`` picks it by the robot's link count). Every other
+    integration here (the finer stance rows', the plan's and the verification's) always loops:
+    none of them is on Algorithm 1's path, where a call's time counts every iteration.
     """
     stance_substeps = int(stance_substeps) or int(substeps)
     # sc.swing (the swing-clearance state) changes the graph; its h and v̄ are traced params

@@ -56,6 +56,15 @@ from .scales import task_scales
 from .sparsity import group_patterns, with_patterns
 
 
+def stage_loop(model, settings):
+    """Whether the linearization's interval sensitivities loop their RK stages
+    (``kernels.kernels_for``): on a robot of at most ``rk_stage_loop_links`` links (0: never).
+    Measured in ``benchmarks/compile_profile.py``: looped, the monopod (2 links) compiles in
+    about half the time for the same ms per call; the biped (5 links) runs each call about half
+    again as long, and that call is paid on every SCP iteration."""
+    return 0 < int(model.n_links) <= int(settings.rk_stage_loop_links)
+
+
 class CitoProblem:
     """Problem (17) for one robot, terrain and task; implements ``scp.ScpProblem``.
 
@@ -164,7 +173,7 @@ class CitoProblem:
                 row_scale=settings.row_scale_complementarity))
         if self.stance:
             # mode-fixed refinement: |λ| ≤ ε_λ, sd ≤ ε_sd at every RK point of a stance interval
-            # (of the stance rows' own integration, refine_substeps per interval)
+            # (the dynamics' substep points, or refine_substeps of their own per interval)
             rows = stance_row_count(nc, self.stance_substeps)
             groups.append(LinearizedInequality(
                 'stance', N - 1, rows, (iXp[:-1, :nx], iU.reshape(N - 1, 2 * nu), iS[:, None]),
@@ -248,7 +257,7 @@ class CitoProblem:
                                    float(settings.complementarity_weight_switch),
                                    int(settings.complementarity_endpoints),
                                    int(settings.integrator_order), self.stance_substeps,
-                                   bool(settings.rk_stage_loop))
+                                   stage_loop(model, settings))
         self._linearized = frozenset(g.name for g in self.groups)
         self._sub = None
 

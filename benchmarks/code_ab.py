@@ -1,0 +1,87 @@
+"""The same default solves on two versions of the code, alternating in fresh processes: what a
+change buys, with the machine's drift between two benchmark runs taken out.
+
+    python -m benchmarks.code_ab --before REV --tasks config/biped_sinusoid.yaml \
+        [--repeats 2] --json benchmarks/results/FILE.json
+
+A temporary git worktree holds ``REV``; the working tree is ``after``. For each repeat, each
+task is solved with its task file's settings (``pipeline.solve``, as ``ciscvx_core solve``
+does) once on ``before`` and once on ``after``, each in a fresh process, the order alternating
+from one repeat to the next. Each version keeps its own persistent JAX cache for the run, so
+only its first process compiles (``compile_time_s`` is apart from ``solve_time_s`` either
+way). A row holds the status, iterations, seconds, torque cost and the milliseconds of each
+phase of the SCP iterations (``phase_ms``, the solve's whole sums). The machine's ``uptime`` at
+start and end is in the file.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+from benchmarks.bench_library import uptime
+
+_CHILD = '''
+import json, sys
+import ciscvx_core
+from ciscvx_core.io.tasks import load_task_file
+from ciscvx_core.pipeline import robot_model, solve
+task, settings, model = load_task_file(sys.argv[1], robot_model)
+res = solve(task, settings, model=model)
+print(json.dumps(dict(status=res.status.value, valid=res.valid, iterations=res.iterations,
+                      solve_time_s=res.solve_time_s, compile_time_s=res.compile_time_s,
+                      torque_cost=res.torque_cost, phase_ms=res.phase_ms,
+                      verified=res.verification.passed)))
+'''
+
+
+def _solve(root, task, cache):
+    """One solve of ``task`` on the code under ``root``, in a fresh process."""
+    env = dict(os.environ, PYTHONPATH=root, CISCVX_CACHE_DIR=cache)
+    proc = subprocess.run([sys.executable, '-c', _CHILD, os.path.join(root, task)], env=env,
+                          cwd=root, capture_output=True, text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument('--before', required=True, help='the git revision to compare with')
+    p.add_argument('--tasks', required=True, help='comma-separated task files')
+    p.add_argument('--repeats', type=int, default=2)
+    p.add_argument('--json', required=True)
+    args = p.parse_args(argv)
+    here = os.getcwd()
+    rev = subprocess.run(['git', 'rev-parse', '--short', args.before], capture_output=True,
+                         text=True, check=True).stdout.strip()
+    doc = dict(command='python -m benchmarks.code_ab ' + ' '.join(
+        sys.argv[1:] if argv is None else argv), before=rev, uptime_start=uptime(), rows=[])
+    tasks = [t.strip() for t in args.tasks.split(',') if t.strip()]
+    with tempfile.TemporaryDirectory(prefix='ciscvx_ab_') as tmp:
+        tree = os.path.join(tmp, 'before')
+        subprocess.run(['git', 'worktree', 'add', '--detach', tree, rev], check=True,
+                       capture_output=True)
+        try:
+            roots = {'before': tree, 'after': here}
+            caches = {k: os.path.join(tmp, f'jax_{k}') for k in roots}
+            for repeat in range(args.repeats):
+                order = ('before', 'after') if repeat % 2 == 0 else ('after', 'before')
+                for task in tasks:
+                    for code in order:
+                        row = dict(task=task, code=code, repeat=repeat,
+                                   **_solve(roots[code], task, caches[code]))
+                        doc['rows'].append(row)
+                        print(f'{task} {code:6s} repeat {repeat}: {row["status"]}, '
+                              f'{row["iterations"]} iterations, {row["solve_time_s"]:.1f} s',
+                              flush=True)
+        finally:
+            subprocess.run(['git', 'worktree', 'remove', '--force', tree], check=False,
+                           capture_output=True)
+    doc['uptime_end'] = uptime()
+    with open(args.json, 'w') as f:
+        json.dump(doc, f, indent=1)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
