@@ -126,6 +126,14 @@ def uptime():
         return ' '.join(f'{x:.2f}' for x in os.getloadavg())
 
 
+def write_with_uptime(doc, path):
+    """Write ``doc`` to ``path`` as indented JSON, with the machine's ``uptime`` at the end
+    (``uptime_end``): a benchmark's closing line."""
+    doc['uptime_end'] = uptime()
+    with open(path, 'w') as f:
+        json.dump(doc, f, indent=1)
+
+
 def throughput(run, workers):
     rows = run['rows']
     first = {r['worker']: r['compile_time_s'] for r in rows if r.get('worker_goal') == 1}

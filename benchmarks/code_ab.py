@@ -3,6 +3,14 @@ change buys, with the machine's drift between two benchmark runs taken out.
 
     python -m benchmarks.code_ab --before REV --tasks config/biped_sinusoid.yaml \
         [--repeats 2] --json benchmarks/results/FILE.json
+    python -m benchmarks.code_ab --before REV --compile-robots monopod,biped \
+        [--repeats 2] --json benchmarks/results/FILE.json
+
+With ``--compile-robots``, each repeat compiles every kernel of each robot's preload task, with
+the linearization's RK stages unrolled and looped, once on each version, each in a fresh process
+on an empty JAX cache (``benchmarks.compile_profile``'s ``--child-compile`` of that version):
+``compile_rows``, the seconds of each kernel's trace, lower and XLA compile, the two versions
+alternating as the solves do.
 
 A temporary git worktree holds ``REV``; the working tree is ``after``. For each repeat, each
 task is solved with its task file's settings (``pipeline.solve``, as ``ciscvx_core solve``
@@ -20,7 +28,7 @@ import subprocess
 import sys
 import tempfile
 
-from benchmarks.bench_library import uptime
+from benchmarks.bench_library import uptime, write_with_uptime
 
 _CHILD = '''
 import json, sys
@@ -44,10 +52,22 @@ def _solve(root, task, cache):
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def _compile(root, robot, loop, cache):
+    """``benchmarks.compile_profile``'s compile row of ``robot`` (RK stages looped when
+    ``loop``) on the code under ``root``, in a fresh process on the empty JAX cache ``cache``."""
+    env = dict(os.environ, PYTHONPATH=root, CISCVX_CACHE_DIR=cache)
+    proc = subprocess.run([sys.executable, '-m', 'benchmarks.compile_profile', '--json', '-',
+                           '--child-compile', robot, '1' if loop else '0'], env=env, cwd=root,
+                          capture_output=True, text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument('--before', required=True, help='the git revision to compare with')
-    p.add_argument('--tasks', required=True, help='comma-separated task files')
+    p.add_argument('--tasks', default='', help='comma-separated task files')
+    p.add_argument('--compile-robots', default='',
+                   help='comma-separated robots whose kernels are compiled on both versions')
     p.add_argument('--repeats', type=int, default=2)
     p.add_argument('--json', required=True)
     args = p.parse_args(argv)
@@ -57,6 +77,11 @@ def main(argv=None):
     doc = dict(command='python -m benchmarks.code_ab ' + ' '.join(
         sys.argv[1:] if argv is None else argv), before=rev, uptime_start=uptime(), rows=[])
     tasks = [t.strip() for t in args.tasks.split(',') if t.strip()]
+    robots = [r.strip() for r in args.compile_robots.split(',') if r.strip()]
+    if not (tasks or robots):
+        p.error('give --tasks, --compile-robots or both')
+    if robots:
+        doc['compile_rows'] = []
     with tempfile.TemporaryDirectory(prefix='ciscvx_ab_') as tmp:
         tree = os.path.join(tmp, 'before')
         subprocess.run(['git', 'worktree', 'add', '--detach', tree, rev], check=True,
@@ -74,12 +99,19 @@ def main(argv=None):
                         print(f'{task} {code:6s} repeat {repeat}: {row["status"]}, '
                               f'{row["iterations"]} iterations, {row["solve_time_s"]:.1f} s',
                               flush=True)
+                for robot in robots:
+                    for loop in (False, True):
+                        for code in order:
+                            with tempfile.TemporaryDirectory(prefix='ciscvx_jax_') as cache:
+                                row = _compile(roots[code], robot, loop, cache)
+                            row.update(code=code, repeat=repeat)
+                            doc['compile_rows'].append(row)
+                            print(f'{robot} loop={loop!s:5s} {code:6s} repeat {repeat}: '
+                                  f'kernels {row["total_s"]:.1f} s', flush=True)
         finally:
             subprocess.run(['git', 'worktree', 'remove', '--force', tree], check=False,
                            capture_output=True)
-    doc['uptime_end'] = uptime()
-    with open(args.json, 'w') as f:
-        json.dump(doc, f, indent=1)
+    write_with_uptime(doc, args.json)
     return 0
 
 

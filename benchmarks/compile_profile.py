@@ -12,8 +12,9 @@ the stand-still task of ``pipeline.preload`` on sinusoid terrain (one kernel set
 kinds), and for each jitted kernel of ``transcription.kernels`` the seconds of ``trace`` (Python
 tracing to a jaxpr), ``lower`` (to StableHLO) and ``compile`` (XLA). Then, in one more process
 with both settings' kernels, the median milliseconds of a linearization call at that task's
-initial guess (what every SCP iteration pays; the refinement's stance rows off and on), the two
-settings' calls interleaved in rounds. ``--before REF`` copies the preload figures committed at
+initial guess (what every SCP iteration pays; the refinement's stance rows off and on, and
+Algorithm 1's call of a kernel whose stance rows are integrated apart from the dynamics), the
+calls interleaved in rounds. ``--before REF`` copies the preload figures committed at
 git ``REF`` (``bench_solve.json``) into ``before``, and into ``iteration_costs`` the milliseconds
 per SCP iteration of each phase of the committed default solves at ``REF`` and in the working
 tree (``benchmarks/results/solve/<task>/summary.json``; ``--before-only`` rewrites just these
@@ -27,16 +28,19 @@ import subprocess
 import sys
 import tempfile
 
-from benchmarks.bench_library import uptime
+from benchmarks.bench_library import uptime, write_with_uptime
 
 ROBOTS = ('monopod', 'biped')
 KERNELS = ('linearize', 'dense', 'dense_verify', 'pointwise', 'verification_points')
 
 
-def _setup(robot, loop, guess=True):
+def _setup(robot, loop, guess=True, apart=False):
     """The preload task's problem on sinusoid terrain, its sensitivities looped when ``loop``, its
     refinement variant, and the arguments of each kernel: at the initial guess, or (``guess``
-    false: nothing is called before the kernels are measured) zeros of the same shapes."""
+    false: nothing is called before the kernels are measured) zeros of the same shapes.
+    ``apart``: the stance rows on twice the dynamics' substeps (``refine_substeps``), so that
+    the linearization integrates them apart from the dynamics, as before they shared the
+    dynamics' points."""
     import numpy as np
 
     import ciscvx_core  # noqa: F401  (float64, XLA flags)
@@ -45,6 +49,8 @@ def _setup(robot, loop, guess=True):
     from ciscvx_core.transcription.modes import ModeFix
 
     settings = SolverSettings(rk_stage_loop_links=1000 if loop else 0)
+    if apart:
+        settings = settings.replace(refine_substeps=2 * settings.substeps)
     model = robot_model(robot, settings)
     task = preload_task(model, 'sinusoid')
     problem = build_problem(task, settings, model)
@@ -95,7 +101,9 @@ def _child_compile(robot, loop):
 def _child_run(robot, calls, rounds=6):
     """Milliseconds per linearization call, looped and unrolled, in one process,
     their rounds interleaved (the machine's load drifts): ``{loop: {'algorithm_1',
-    'refinement'}}``, the median over all calls, stance rows off and on."""
+    'refinement', 'algorithm_1_apart'}}``, the median over all calls, stance rows off and on;
+    ``algorithm_1_apart``: Algorithm 1's call of the kernel whose stance rows are integrated
+    apart (``_setup``'s ``apart``), which keeps only the dynamics' end points."""
     import time
 
     import jax
@@ -108,6 +116,10 @@ def _child_run(robot, calls, rounds=6):
             a = (params,) + lin[1:]
             jax.block_until_ready(problem.kernels.linearize(*a))
             fns[(loop, label)] = (problem.kernels.linearize, a)
+        apart, _, args = _setup(robot, loop, apart=True)
+        a = args['linearize']
+        jax.block_until_ready(apart.kernels.linearize(*a))
+        fns[(loop, 'algorithm_1_apart')] = (apart.kernels.linearize, a)
     times = {key: [] for key in fns}
     for _ in range(rounds):
         for key, (fn, a) in fns.items():
@@ -217,9 +229,7 @@ def main(argv=None):
             print(f'{robot:8s} rk_stage_loop={loop!s:5s} kernels {row["total_s"]:6.1f} s, '
                   f'linearize {row["linearize_run_ms"]["algorithm_1"]:6.1f} ms '
                   f'(refinement {row["linearize_run_ms"]["refinement"]:6.1f} ms)', flush=True)
-    doc['uptime_end'] = uptime()
-    with open(args.json, 'w') as f:
-        json.dump(doc, f, indent=1)
+    write_with_uptime(doc, args.json)
     return 0
 
 

@@ -566,6 +566,31 @@ def code_ab_rows(d):
     return out
 
 
+def compile_ab_rows(d):
+    """``benchmarks/code_ab.py --compile-robots``'s ``compile_rows``: one row per robot and way of
+    the linearization's RK stages, each version's seconds over its repeats (the median, and
+    each repeat), all kernels and the linearization's alone (trace, lower and XLA compile)."""
+    import statistics
+    out = []
+    rows = d['compile_rows']
+    for robot in dict.fromkeys(r['robot'] for r in rows):
+        for loop in (False, True):
+            pick = {c: [r for r in rows if r['robot'] == robot and r['rk_stage_loop'] == loop
+                        and r['code'] == c] for c in ('before', 'after')}
+            lin = {c: [sum(r['kernels']['linearize'].values()) for r in v]
+                   for c, v in pick.items()}
+            now_default = any(r.get('default') for r in pick['after'])
+            out.append((f'`{robot}`', dict(
+                loop=('looped' if loop else 'unrolled') + (' (default)' if now_default else ''),
+                before_s=statistics.median(r['total_s'] for r in pick['before']),
+                after_s=statistics.median(r['total_s'] for r in pick['after']),
+                each=' / '.join(f"{a['total_s']:.1f} → {b['total_s']:.1f}"
+                                for a, b in zip(pick['before'], pick['after'])),
+                before_lin=statistics.median(lin['before']),
+                after_lin=statistics.median(lin['after']))))
+    return out
+
+
 @dataclass(frozen=True)
 class Column:
     header: str
@@ -595,6 +620,11 @@ COMPILE_COLUMNS = (
     Column('all kernels [s]', 'total_s', fixed(1)),
     Column('linearization, Algorithm 1 [ms/call]', 'linearize_run_ms.algorithm_1', fixed(1)),
     Column('linearization, refinement [ms/call]', 'linearize_run_ms.refinement', fixed(1)),
+)
+# this code's file also times Algorithm 1's call of a kernel whose stance rows are apart
+COMPILE_COLUMNS_APART = COMPILE_COLUMNS + (
+    Column('linearization, Algorithm 1, stance rows apart [ms/call]',
+           'linearize_run_ms.algorithm_1_apart', fixed(1)),
 )
 COMPILE_NOTE = ('Seconds: each row in a fresh process on an empty JAX cache, the preload task on '
                 'sinusoid terrain; ms per call: the median at that task\'s initial guess, both '
@@ -918,7 +948,10 @@ TABLES = {
         rows=(('', 'compile_profile.json'),), label='robot', expand=compile_rows,
         command='python -m benchmarks.compile_profile --json benchmarks/results/'
                 'compile_profile.json',
-        columns=COMPILE_COLUMNS, note=COMPILE_NOTE),
+        columns=COMPILE_COLUMNS_APART,
+        note=COMPILE_NOTE + ' Stance rows apart: the same kernel with `refine_substeps` twice '
+        'the dynamics\' substeps, whose stance rows are integrated apart, so that its Algorithm '
+        '1 call keeps only the dynamics\' end points, as before the points were shared.'),
     'compile_profile_before': Table(
         rows=(('', 'before_shared_points/compile_profile.json'),), label='robot',
         expand=compile_rows,
@@ -938,6 +971,22 @@ TABLES = {
         ),
         note=('The figures of `bench_solve.json` as committed at that commit, before one kernel '
               'set served both terrain kinds and the refinement and before the stage loop.')),
+    'compile_ab': Table(
+        rows=(('', 'shared_points_compile_ab.json'),), label='robot', expand=compile_ab_rows,
+        command='python -m benchmarks.code_ab --before 05385c0 --compile-robots monopod,biped '
+                '--repeats 3 --json benchmarks/results/shared_points_compile_ab.json',
+        columns=(
+            Column("linearization's RK stages", 'loop'),
+            Column('all kernels [s], 05385c0', 'before_s', fixed(1)),
+            Column('all kernels [s], this change', 'after_s', fixed(1)),
+            Column('all kernels [s], each repeat', 'each'),
+            Column('linearization [s], 05385c0', 'before_lin', fixed(1)),
+            Column('linearization [s], this change', 'after_lin', fixed(1)),
+        ),
+        note=('Each compile in a fresh process on an empty JAX cache, the preload task on '
+              'sinusoid terrain; the two versions alternating in each repeat, on one machine '
+              'in one sitting; medians over the repeats. "(default)": this change\'s default '
+              'for the robot (05385c0 unrolled on both).')),
     'code_ab': Table(
         rows=(('', 'shared_points_ab.json'),), label='task', expand=code_ab_rows,
         command='python -m benchmarks.code_ab --before 05385c0 --tasks '
