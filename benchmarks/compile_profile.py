@@ -4,9 +4,10 @@ time (docs/solver.md, "The first goal").
     python -m benchmarks.compile_profile --json benchmarks/results/compile_profile.json \
         [--robots monopod biped] [--calls 240] [--before REV]
 
-For each robot and both ways of the linearization's sensitivities (unrolled, ``rk_stage_loop``
-false, and looped like every other integration, true; setting ``rk_stage_loop_links`` picks one
-by the robot's link count, and each row's ``default`` says whether it is the robot's default),
+For each robot and both ways of the linearization's sensitivities (unrolled, the row's
+``rk_stage_loop`` false, and looped like every other integration, true; setting
+``rk_stage_loop_links`` picks one by the robot's link count, and each row's ``default`` says
+whether it is the robot's default),
 in a fresh process on an empty JAX cache:
 the stand-still task of ``pipeline.preload`` on sinusoid terrain (one kernel set serves both
 kinds), and for each jitted kernel of ``transcription.kernels`` the seconds of ``trace`` (Python

@@ -103,7 +103,7 @@ def _eqn_count(jaxpr):
 
 @pytest.mark.parametrize('order', [4, 5])
 def test_stage_loop_is_the_unrolled_step_in_a_graph_a_stage_count_smaller(order):
-    """The stages in a loop (``rk_stage_loop``) give the unrolled scheme's end state and
+    """The stages in a loop (``stage_loop``) give the unrolled scheme's end state and
     sensitivities on the biped (to rounding), from a traced graph of one right-hand side: at
     least (stages − 1) times fewer equations than the unrolled one."""
     model = load_robot('biped')

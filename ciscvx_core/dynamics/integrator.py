@@ -14,9 +14,9 @@ same 10 substeps (measured: 6e-5 vs 1.4e-3 scaled).
 ``rhs`` per stage) or in a ``lax.fori_loop`` whose body evaluates ``rhs`` once. The loop's graph
 is about a stage count smaller, and so is its compile; the arithmetic is the same (stage ``i``
 still adds ``(h a_ij) k_j`` in order, where the tableau's zeros add exact zeros), but XLA cannot
-fuse across the stages: forward-mode sensitivities through the loop run about half again as long
-on the biped (``benchmarks/results/compile_profile.json``). ``transcription.kernels`` loops
-everywhere but in the linearization's sensitivities (setting ``rk_stage_loop``).
+fuse across the stages: forward-mode sensitivities through the loop run longer on the biped
+(``benchmarks/results/compile_profile.json``). ``transcription.kernels`` loops everywhere but in
+the linearization's sensitivities of a robot of more than ``rk_stage_loop_links`` links.
 """
 import jax
 import jax.numpy as jnp
