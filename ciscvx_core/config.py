@@ -204,7 +204,7 @@ _TABLE = (
          'as every other integration does, on a robot of at most this many links, and '
          'unrolled on a larger one (0: unrolled on every robot). Looped: the same arithmetic '
          'from a graph about the stage count smaller, so a shorter first compile; measured per '
-         'call no slower on the 2-link monopod, about half again as long on the 5-link biped'),
+         'call as fast on the 2-link monopod, slower on the 5-link biped'),
         ('seed', int, 0, (0, 2 ** 31 - 1), 'seed of the initial guess (contact forces sampled '
          'from the friction cone)'),
         ('guess_start_load', bool, False, None, "naive guess: the contacts on the ground at "

@@ -103,8 +103,8 @@ def linearize_all(model, sc, substeps, order, stage_loop, cc_average, weight_lam
     aug = AugmentedLayout(nq, nc, sc.swing)
     rhs = partial(augmented_rhs, model, terrain, sc)
 
-    # the stance rows sit on the dynamics' own substep points unless refine_substeps asks for
-    # a finer integration: then the points and their Jacobians come from the dynamics' pass
+    # the stance rows sit on the dynamics' own substep points, whose Jacobians come from the
+    # dynamics' pass, unless refine_substeps asks for a finer integration of their own
     shared = stance_substeps == substeps
     if shared:
         def one_interval(x0, u0, u1, s):

@@ -59,9 +59,9 @@ from .sparsity import group_patterns, with_patterns
 def stage_loop(model, settings):
     """Whether the linearization's interval sensitivities loop their RK stages
     (``kernels.kernels_for``): on a robot of at most ``rk_stage_loop_links`` links (0: never).
-    Measured in ``benchmarks/compile_profile.py``: looped, the monopod (2 links) compiles in
-    about half the time for the same ms per call; the biped (5 links) runs each call about half
-    again as long, and that call is paid on every SCP iteration."""
+    Measured in ``benchmarks/compile_profile.py``: looped, the linearization compiles in about
+    half the time; the monopod (2 links) then runs each call as fast, the biped (5 links) slower,
+    and that call is paid on every SCP iteration."""
     return 0 < int(model.n_links) <= int(settings.rk_stage_loop_links)
 
 
