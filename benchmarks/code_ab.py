@@ -44,22 +44,25 @@ print(json.dumps(dict(status=res.status.value, valid=res.valid, iterations=res.i
 '''
 
 
+def _child(root, cache, args):
+    """``python ARGS`` on the code under ``root`` in a fresh process with the JAX cache
+    ``cache``: the JSON object of its last line of output."""
+    env = dict(os.environ, PYTHONPATH=root, CISCVX_CACHE_DIR=cache)
+    proc = subprocess.run([sys.executable] + args, env=env, cwd=root, capture_output=True,
+                          text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
 def _solve(root, task, cache):
     """One solve of ``task`` on the code under ``root``, in a fresh process."""
-    env = dict(os.environ, PYTHONPATH=root, CISCVX_CACHE_DIR=cache)
-    proc = subprocess.run([sys.executable, '-c', _CHILD, os.path.join(root, task)], env=env,
-                          cwd=root, capture_output=True, text=True, check=True)
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return _child(root, cache, ['-c', _CHILD, os.path.join(root, task)])
 
 
 def _compile(root, robot, loop, cache):
     """``benchmarks.compile_profile``'s compile row of ``robot`` (RK stages looped when
     ``loop``) on the code under ``root``, in a fresh process on the empty JAX cache ``cache``."""
-    env = dict(os.environ, PYTHONPATH=root, CISCVX_CACHE_DIR=cache)
-    proc = subprocess.run([sys.executable, '-m', 'benchmarks.compile_profile', '--json', '-',
-                           '--child-compile', robot, '1' if loop else '0'], env=env, cwd=root,
-                          capture_output=True, text=True, check=True)
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return _child(root, cache, ['-m', 'benchmarks.compile_profile', '--json', '-',
+                                '--child-compile', robot, '1' if loop else '0'])
 
 
 def main(argv=None):
